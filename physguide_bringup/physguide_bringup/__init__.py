@@ -1,0 +1,1 @@
+"""physguide_bringup: graph runner, bag tools, launch files and the physguide command line."""

@@ -1,0 +1,197 @@
+"""The ``physguide`` command line.
+
+    physguide run --config graph.yaml [--processes] [--param node.name=value ...]
+    physguide bag play <bag> [--rate R] [--loop] [--start-offset S]
+    physguide bag record -o <bag> [--storage mcap|sqlite3] <topics...>
+    physguide bag info <bag>
+    physguide demo [--out DIR]
+
+Every subcommand has ``--help``. ROS processes started from here use the
+loopback-only networking defaults of :mod:`physguide_bringup.rosenv`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import yaml
+
+from . import rosenv
+
+
+def _err(prog: str, msg: str, code: int = 1) -> int:
+    print(f'{prog}: error: {msg}', file=sys.stderr, flush=True)
+    return code
+
+
+def _parse_override(text: str) -> tuple[str, object]:
+    key, sep, value = text.partition('=')
+    if not sep:
+        raise argparse.ArgumentTypeError(f'expected <node>.<parameter>=<value>, got {text!r}')
+    try:
+        parsed = yaml.safe_load(value) if value else ''
+    except yaml.YAMLError:
+        parsed = value
+    return key.rstrip(':'), parsed
+
+
+# --- run -------------------------------------------------------------------------
+
+def cmd_run(args) -> int:
+    from .graph import GraphConfigError, load_graph
+    from .registry import NODES
+    from .runner import EXIT_BAD_CONFIG, run_in_process, run_processes
+    if args.list:
+        for spec in NODES.values():
+            print(f'{spec.executable:<18} {spec.package:<22} {spec.summary}')
+        return 0
+    if not args.config:
+        return _err('physguide run', 'give --config <graph.yaml> (or --list)', EXIT_BAD_CONFIG)
+    try:
+        graph = load_graph(args.config).with_overrides(dict(args.param))
+    except GraphConfigError as err:
+        return _err('physguide run', str(err), EXIT_BAD_CONFIG)
+    print(f'[physguide run] graph {graph.name!r}: {len(graph.nodes)} nodes, '
+          f'{"one process per node" if args.processes else "one process"}; {rosenv.describe()}',
+          file=sys.stderr, flush=True)
+    return run_processes(graph) if args.processes else run_in_process(graph, args.threads)
+
+
+# --- bag -------------------------------------------------------------------------
+
+def cmd_bag_info(args) -> int:
+    from .bagio import BagError, bag_info
+    try:
+        print(bag_info(args.bag).format())
+    except BagError as err:
+        return _err('physguide bag info', str(err))
+    return 0
+
+
+def cmd_bag_play(args) -> int:
+    from .bagio import BagError, bag_info
+    try:
+        bag_info(args.bag)      # clear error before any ROS set-up
+    except BagError as err:
+        return _err('physguide bag play', str(err))
+    from rclpy.parameter import Parameter
+
+    from .nodes._main import run_standalone
+    from .nodes.bag_player import BagPlayerNode
+    params = {
+        'bag': str(args.bag), 'rate': float(args.rate), 'loop': bool(args.loop),
+        'start_offset': float(args.start_offset), 'publish_clock': not args.no_clock,
+        'wait_for_subscribers': bool(args.wait_for_subscribers),
+        'start_delay': float(args.start_delay),
+    }
+    if args.topics:
+        params['topics'] = list(args.topics)
+    return run_standalone(BagPlayerNode,
+                          parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+
+
+def cmd_bag_record(args) -> int:
+    from pathlib import Path
+    if Path(args.output).exists():
+        return _err('physguide bag record', f'{args.output}: already exists; choose a new output path')
+    from rclpy.parameter import Parameter
+
+    from .nodes._main import run_standalone
+    from .nodes.bag_recorder import BagRecorderNode
+    params = {'output': str(args.output), 'topics': list(args.topics),
+              'storage': 'sqlite3' if args.sqlite3 else args.storage,
+              'max_messages': int(args.max_messages)}
+    return run_standalone(BagRecorderNode,
+                          parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+
+
+# --- demo ------------------------------------------------------------------------
+
+def cmd_demo(args) -> int:
+    from .demo import run_demo
+    return run_demo(out_dir=args.out, processes=args.processes, frames=args.frames)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog='physguide',
+        description='physguide: physically plausible 3D human motion from 2D keypoints, as ROS 2 nodes.')
+    sub = p.add_subparsers(dest='command', metavar='<command>')
+    sub.required = True
+
+    r = sub.add_parser('run', help='start a node graph from a graph YAML file',
+                       description='Start the node graph described by a graph YAML (the file the launch '
+                                   'files read). Exit 0 on SIGINT/SIGTERM or when the nodes listed in '
+                                   'graph.stop_when_finished are done; 1 if a node fails; 2 for a bad file.')
+    r.add_argument('--config', '-c', help='graph YAML (see physguide_bringup/config/*.yaml)')
+    r.add_argument('--processes', action='store_true',
+                   help='run each node in its own OS process (default: one process, multi-threaded executor)')
+    r.add_argument('--threads', type=int, default=None,
+                   help='executor threads in one-process mode (default: rclpy chooses)')
+    r.add_argument('--param', '-p', action='append', default=[], type=_parse_override,
+                   metavar='NODE.PARAM=VALUE', help='override a node parameter (YAML value), repeatable')
+    r.add_argument('--list', action='store_true', help='list the node executables a graph may use')
+    r.set_defaults(func=cmd_run)
+
+    b = sub.add_parser('bag', help='play, record and inspect rosbag2 bags',
+                       description='rosbag2 bags (MCAP or sqlite3) without a ROS install.')
+    bsub = b.add_subparsers(dest='bag_command', metavar='<bag command>')
+    bsub.required = True
+
+    play = bsub.add_parser('play', help='publish a bag with its original stamps and /clock',
+                           description='Publish every message of a bag as recorded (original bytes and '
+                                       'stamps), paced by its recording times, and publish /clock.')
+    play.add_argument('bag', help='bag directory')
+    play.add_argument('--rate', '-r', type=float, default=1.0, help='speed factor (default 1.0)')
+    play.add_argument('--loop', '-l', action='store_true', help='play again from the start at the end')
+    play.add_argument('--start-offset', type=float, default=0.0, metavar='SECONDS',
+                      help='skip this many seconds from the start of the bag')
+    play.add_argument('--topics', nargs='+', help='play only these topics')
+    play.add_argument('--no-clock', action='store_true', help='do not publish /clock')
+    play.add_argument('--wait-for-subscribers', action='store_true',
+                      help='wait (up to 10 s) until every topic has a subscriber before playing')
+    play.add_argument('--start-delay', type=float, default=0.0, metavar='SECONDS',
+                      help='wait this long before playing')
+    play.set_defaults(func=cmd_bag_play)
+
+    rec = bsub.add_parser('record', help='record topics to a new bag (MCAP by default)',
+                          description='Record topics until Ctrl-C (or --max-messages). Topics are '
+                                      'subscribed when their publishers appear.')
+    rec.add_argument('topics', nargs='+', help='topics to record')
+    rec.add_argument('--output', '-o', required=True, help='bag directory to create')
+    rec.add_argument('--storage', '-s', choices=('mcap', 'sqlite3'), default='mcap',
+                     help='storage format (default mcap)')
+    rec.add_argument('--sqlite3', action='store_true', help='same as --storage sqlite3')
+    rec.add_argument('--max-messages', type=int, default=0,
+                     help='stop after this many messages in total (default: no limit)')
+    rec.set_defaults(func=cmd_bag_record)
+
+    info = bsub.add_parser('info', help='summarise a bag; checks that every message is readable',
+                           description='Print storage, duration, message counts and types per topic. '
+                                       'Exit 1 with a clear message for a missing, truncated or corrupt bag.')
+    info.add_argument('bag', help='bag directory')
+    info.set_defaults(func=cmd_bag_info)
+
+    d = sub.add_parser('demo', help='run the main job on the embedded sample input',
+                       description='Build (or reuse) the sample keypoint bag, play it through the node '
+                                   'graph with physguide run, record the outputs and print a summary.')
+    d.add_argument('--out', default='build/demo', help='output directory (default build/demo)')
+    d.add_argument('--processes', action='store_true', help='one process per node')
+    d.add_argument('--frames', type=int, default=150, help='frames in the sample input (default 150)')
+    d.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    rosenv.apply_network_defaults()
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

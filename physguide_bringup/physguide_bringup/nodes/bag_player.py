@@ -1,0 +1,134 @@
+"""bag_player: publish a rosbag2 bag's messages with their original stamps, and /clock.
+
+Messages are republished as the recorded bytes, so every field (header stamps
+included) is what was recorded. Timing follows the bag's recording times,
+scaled by ``rate``. /clock carries the bag time of the message being played.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from ..bagio import BagError, bag_info, read_messages
+from ..msgtypes import message_class
+from ._main import run_standalone
+
+
+class BagPlayerNode(Node):
+    """Plays one bag; sets :attr:`finished` when done (never, with ``loop``)."""
+
+    def __init__(self, *, node_name: str = 'bag_player', **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.finished = threading.Event()
+        self.exit_code = 0
+        d = self.declare_parameter
+        d('bag', '', ParameterDescriptor(
+            description='rosbag2 bag directory to play (MCAP or sqlite3)', read_only=True))
+        d('rate', 1.0, ParameterDescriptor(
+            description='playback speed factor (2.0 = twice as fast)',
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=1000.0)]))
+        d('loop', False, ParameterDescriptor(description='start over at the end of the bag'))
+        d('start_offset', 0.0, ParameterDescriptor(
+            description='seconds of the bag to skip at the start',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e9)]))
+        d('topics', [''], ParameterDescriptor(
+            description='topics to play; [""] or empty plays all', read_only=True))
+        d('publish_clock', True, ParameterDescriptor(description='publish bag time on /clock'))
+        d('qos_depth', 100, ParameterDescriptor(description='publisher history depth', read_only=True))
+        d('wait_for_subscribers', False, ParameterDescriptor(
+            description='before playing, wait until every played topic has a subscriber'))
+        d('wait_timeout', 10.0, ParameterDescriptor(
+            description='seconds to wait for subscribers before playing anyway'))
+        d('start_delay', 0.0, ParameterDescriptor(description='seconds to wait before playing'))
+
+        self.bag = self.get_parameter('bag').value
+        if not self.bag:
+            raise BagError('parameter "bag" is empty: give the bag directory to play')
+        topics = [t for t in self.get_parameter('topics').value if t]
+        info = bag_info(self.bag)          # validates the whole bag up front (raises BagError)
+        if topics:
+            missing = sorted(set(topics) - {t.name for t in info.topics})
+            if missing:
+                raise BagError(f'{self.bag}: topics not in the bag: {", ".join(missing)}')
+        self._topics = topics or [t.name for t in info.topics]
+        self._info = info
+        depth = int(self.get_parameter('qos_depth').value)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+        self._pubs = {}
+        for t in info.topics:
+            if t.name in self._topics:
+                self._pubs[t.name] = self.create_publisher(message_class(t.msgtype), t.name, qos)
+        self._clock_pub = (self.create_publisher(Clock, '/clock', 10)
+                           if self.get_parameter('publish_clock').value else None)
+        self.played = 0
+        self.get_logger().info(
+            f'playing {self.bag}: {info.message_count} messages, {info.duration_s:.2f} s, '
+            f'{len(self._pubs)} topics, rate {self.get_parameter("rate").value}')
+        self._thread = threading.Thread(target=self._play_guarded, name='bag_player', daemon=True)
+        self._thread.start()
+
+    def _wait_for_subscribers(self) -> None:
+        deadline = time.monotonic() + float(self.get_parameter('wait_timeout').value)
+        while time.monotonic() < deadline and rclpy.ok(self.context):
+            lonely = [n for n, p in self._pubs.items() if p.get_subscription_count() == 0]
+            if not lonely:
+                return
+            time.sleep(0.05)
+        self.get_logger().warning(f'no subscriber on {", ".join(lonely)} after waiting; playing anyway')
+
+    def _play_guarded(self) -> None:
+        try:
+            if self.get_parameter('wait_for_subscribers').value:
+                self._wait_for_subscribers()
+            time.sleep(float(self.get_parameter('start_delay').value))
+            while rclpy.ok(self.context):
+                self._play_once()
+                if not self.get_parameter('loop').value:
+                    break
+            self.get_logger().info(f'finished: {self.played} messages published')
+        except BagError as err:
+            self.get_logger().error(f'playback stopped: {err}')
+            self.exit_code = 1
+        except Exception as err:  # noqa: BLE001 - a context shut down mid-publish, etc.
+            if rclpy.ok(self.context):
+                self.get_logger().error(f'playback stopped: {err!r}')
+                self.exit_code = 1
+        finally:
+            self.finished.set()
+
+    def _play_once(self) -> None:
+        offset = float(self.get_parameter('start_offset').value)
+        wall0 = bag0 = None
+        for msg in read_messages(self.bag, self._topics, offset):
+            if not rclpy.ok(self.context):
+                return
+            rate = float(self.get_parameter('rate').value)
+            if wall0 is None:
+                wall0, bag0 = time.monotonic(), msg.log_time_ns
+            due = wall0 + (msg.log_time_ns - bag0) * 1e-9 / rate
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            if self._clock_pub is not None:
+                clock = Clock()
+                clock.clock.sec, clock.clock.nanosec = divmod(msg.log_time_ns, 1_000_000_000)
+                self._clock_pub.publish(clock)
+            self._pubs[msg.topic].publish(msg.data)
+            self.played += 1
+
+
+def main(args=None) -> int:
+    return run_standalone(BagPlayerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,192 @@
+"""Run a node graph in pip mode: in one process or one process per node.
+
+This is what ``physguide run`` does where ``ros2 launch`` is not available.
+It reads the same graph YAML as the launch files. Exit codes: 0 after a clean
+stop (SIGINT, SIGTERM, or every node in ``stop_when_finished`` finished),
+1 when a node failed to start or died, 2 for a bad graph file.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Callable
+
+import yaml
+
+from .graph import GraphConfig
+from .registry import load_class, lookup
+
+EXIT_OK, EXIT_NODE_FAILED, EXIT_BAD_CONFIG = 0, 1, 2
+
+
+def _log(msg: str) -> None:
+    print(f'[physguide run] {msg}', file=sys.stderr, flush=True)
+
+
+class _StopFlag:
+    """Set by SIGINT / SIGTERM; restores the previous handlers on exit."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.signum = None
+        self._old = {}
+
+    def __enter__(self) -> '_StopFlag':
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, _frame) -> None:
+        self.signum = signum
+        self.event.set()
+
+    def __exit__(self, *exc) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def _remap_args(graph: GraphConfig, name: str) -> list[str]:
+    entry = graph.node(name)
+    args = []
+    for src, dst in entry.remappings.items():
+        args += ['-r', f'{src}:={dst}']
+    return args
+
+
+def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
+    """All nodes in this process on one multi-threaded executor."""
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
+
+    with _StopFlag() as stop:
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        nodes = []
+        try:
+            for entry in graph.nodes:
+                cls = load_class(lookup(entry.executable))
+                overrides = [Parameter(k, value=v) for k, v in entry.parameters.items()]
+                cli = ['--ros-args', *_remap_args(graph, entry.name)] if entry.remappings else None
+                try:
+                    node = cls(node_name=entry.name, namespace=graph.namespace or None,
+                               parameter_overrides=overrides, cli_args=cli)
+                except Exception as err:  # noqa: BLE001 - report which node, then stop cleanly
+                    _log(f'node {entry.name!r} ({entry.executable}) failed to start: {err}')
+                    return EXIT_NODE_FAILED
+                nodes.append(node)
+                _log(f'started {entry.name} ({entry.executable})')
+            executor = MultiThreadedExecutor(num_threads=threads)
+            for node in nodes:
+                executor.add_node(node)
+            watched = [n for n in nodes if n.get_name() in graph.stop_when_finished]
+            drain_until = None
+            code = EXIT_OK
+            while not stop.event.is_set():
+                executor.spin_once(timeout_sec=0.05)
+                failed = [n for n in nodes if getattr(n, 'exit_code', 0)]
+                if failed:
+                    _log(f'node {failed[0].get_name()!r} failed; stopping the graph')
+                    code = EXIT_NODE_FAILED
+                    break
+                if watched and drain_until is None and all(n.finished.is_set() for n in watched):
+                    _log(f'{", ".join(n.get_name() for n in watched)} finished; '
+                         f'stopping in {graph.drain_s:.1f} s')
+                    drain_until = time.monotonic() + graph.drain_s
+                if drain_until is not None and time.monotonic() >= drain_until:
+                    break
+            if stop.signum is not None:
+                _log(f'received {signal.Signals(stop.signum).name}; stopping')
+            executor.shutdown(timeout_sec=5.0)
+            return code
+        finally:
+            for node in reversed(nodes):
+                try:
+                    node.destroy_node()
+                except Exception as err:  # noqa: BLE001
+                    _log(f'error while stopping {node.get_name()}: {err}')
+            rclpy.try_shutdown()
+
+
+def node_command(graph: GraphConfig, name: str, params_dir: Path) -> list[str]:
+    """The command line that runs node ``name`` of ``graph`` in its own process."""
+    entry = graph.node(name)
+    params = params_dir / f'{name}.yaml'
+    params.write_text(yaml.safe_dump({'/**': {'ros__parameters': dict(entry.parameters)}}))
+    args = [sys.executable, '-m', 'physguide_bringup.node_launcher', entry.executable,
+            '--ros-args', '-r', f'__node:={name}']
+    if graph.namespace.strip('/'):
+        args += ['-r', f'__ns:=/{graph.namespace.strip("/")}']
+    if entry.parameters:
+        args += ['--params-file', str(params)]
+    return args + _remap_args(graph, name)
+
+
+def run_processes(graph: GraphConfig, popen: Callable = subprocess.Popen) -> int:
+    """Each node in its own OS process; this process supervises them."""
+    with _StopFlag() as stop, tempfile.TemporaryDirectory(prefix='physguide-run-') as tmp:
+        procs: dict[str, subprocess.Popen] = {}
+        code = EXIT_OK
+        try:
+            for entry in graph.nodes:
+                procs[entry.name] = popen(node_command(graph, entry.name, Path(tmp)))
+                _log(f'started {entry.name} ({entry.executable}), pid {procs[entry.name].pid}')
+            ended: set[str] = set()
+            drain_until = None
+            while not stop.event.is_set():
+                time.sleep(0.05)
+                for name, proc in procs.items():
+                    rc = proc.poll()
+                    if rc is None or name in ended:
+                        continue
+                    ended.add(name)
+                    if rc != 0:
+                        _log(f'node {name!r} ({graph.node(name).executable}) exited with code {rc}; '
+                             'stopping the graph')
+                        code = EXIT_NODE_FAILED
+                        break
+                    _log(f'node {name!r} finished')
+                if code != EXIT_OK:
+                    break
+                if (graph.stop_when_finished and drain_until is None
+                        and all(n in ended for n in graph.stop_when_finished)):
+                    _log(f'{", ".join(graph.stop_when_finished)} finished; stopping in {graph.drain_s:.1f} s')
+                    drain_until = time.monotonic() + graph.drain_s
+                if drain_until is not None and time.monotonic() >= drain_until:
+                    break
+                if len(ended) == len(procs):
+                    break
+            if stop.signum is not None:
+                _log(f'received {signal.Signals(stop.signum).name}; stopping')
+        finally:
+            code = _stop_children(procs, code)
+        return code
+
+
+def _stop_children(procs: dict, code: int, timeout: float = 10.0) -> int:
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout
+    for name, proc in procs.items():
+        try:
+            proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            _log(f'node {name!r} did not stop within {timeout:.0f} s; terminating it')
+            proc.terminate()
+            try:
+                proc.wait(timeout=3.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            code = code or EXIT_NODE_FAILED
+        if proc.returncode not in (0, None) and code == EXIT_OK:
+            _log(f'node {name!r} exited with code {proc.returncode} while stopping')
+            code = EXIT_NODE_FAILED
+    return code

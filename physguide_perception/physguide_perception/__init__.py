@@ -1,0 +1,1 @@
+"""physguide_perception: keypoint formats and checks, detector, learned kinematic estimator."""

@@ -1,0 +1,30 @@
+"""Conversions between physguide_msgs messages and numpy arrays (no rclpy import)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def keypoints_msg_to_arrays(msg):
+    """Keypoints2D -> (x, y, confidence) float64 arrays, (width, height), stamp in ns."""
+    return (np.asarray(msg.x, dtype=np.float64), np.asarray(msg.y, dtype=np.float64),
+            np.asarray(msg.confidence, dtype=np.float64),
+            (int(msg.image_width), int(msg.image_height)), stamp_to_ns(msg.header.stamp))
+
+
+def coco17_to_keypoints_msg(header, keypoints: np.ndarray, image_size, person_id: int = 0):
+    """(17, 3) COCO-17 array + header -> Keypoints2D."""
+    from physguide_msgs.msg import Keypoints2D
+    msg = Keypoints2D()
+    msg.header = header
+    msg.layout = 'coco17'
+    msg.person_id = int(person_id)
+    kp = np.asarray(keypoints, dtype=np.float32)
+    msg.x, msg.y, msg.confidence = kp[:, 0].tolist(), kp[:, 1].tolist(), kp[:, 2].tolist()
+    msg.image_width, msg.image_height = int(image_size[0]), int(image_size[1])
+    return msg

@@ -1,0 +1,1 @@
+"""physguide_physics: humanoid model, MuJoCo tracking, contacts; mocap import and retargeting."""
