@@ -126,6 +126,7 @@ def bag_info(path: str | os.PathLike) -> BagInfo:
     counts: dict[str, int] = {}
     start = end = None
     total = 0
+    listed = reader.message_count
     try:
         for conn, t, _raw in reader.messages():
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
@@ -140,8 +141,8 @@ def bag_info(path: str | os.PathLike) -> BagInfo:
             reader.close()
         except Exception:  # noqa: BLE001
             pass
-    if reader.message_count and total != reader.message_count:
-        raise BagError(f'{path}: metadata lists {reader.message_count} messages but only {total} could be read '
+    if listed and total != listed:
+        raise BagError(f'{path}: metadata lists {listed} messages but only {total} could be read '
                        '(bag truncated?)')
     topics = tuple(TopicInfo(name, types[name], counts.get(name, 0)) for name in sorted(types))
     return BagInfo(str(path), _storage_of(path), start or 0, end or 0, total, topics)

@@ -103,6 +103,8 @@ def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
                     break
             if stop.signum is not None:
                 _log(f'received {signal.Signals(stop.signum).name}; stopping')
+            for node in nodes:
+                executor.remove_node(node)
             executor.shutdown(timeout_sec=5.0)
             return code
         finally:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import threading
 import time
 
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -43,7 +42,10 @@ class BagPlayerNode(Node):
         d('publish_clock', True, ParameterDescriptor(description='publish bag time on /clock'))
         d('qos_depth', 100, ParameterDescriptor(description='publisher history depth', read_only=True))
         d('wait_for_subscribers', False, ParameterDescriptor(
-            description='before playing, wait until every played topic has a subscriber'))
+            description='before playing, wait until each topic of wait_for_topics has a subscriber'))
+        d('wait_for_topics', [''], ParameterDescriptor(
+            description='topics wait_for_subscribers waits for; [""] or empty means every played topic',
+            read_only=True))
         d('wait_timeout', 10.0, ParameterDescriptor(
             description='seconds to wait for subscribers before playing anyway'))
         d('start_delay', 0.0, ParameterDescriptor(description='seconds to wait before playing'))
@@ -78,8 +80,11 @@ class BagPlayerNode(Node):
 
     def _wait_for_subscribers(self) -> None:
         deadline = time.monotonic() + float(self.get_parameter('wait_timeout').value)
-        while time.monotonic() < deadline and rclpy.ok(self.context):
-            lonely = [n for n, p in self._pubs.items() if p.get_subscription_count() == 0]
+        names = {self.resolve_topic_name(t) for t in self.get_parameter('wait_for_topics').value if t}
+        pubs = {n: p for n, p in self._pubs.items() if not names or n in names}
+        lonely = []
+        while time.monotonic() < deadline and self.context.ok():
+            lonely = [n for n, p in pubs.items() if p.get_subscription_count() == 0]
             if not lonely:
                 return
             time.sleep(0.05)
@@ -90,7 +95,7 @@ class BagPlayerNode(Node):
             if self.get_parameter('wait_for_subscribers').value:
                 self._wait_for_subscribers()
             time.sleep(float(self.get_parameter('start_delay').value))
-            while rclpy.ok(self.context):
+            while self.context.ok():
                 self._play_once()
                 if not self.get_parameter('loop').value:
                     break
@@ -99,7 +104,7 @@ class BagPlayerNode(Node):
             self.get_logger().error(f'playback stopped: {err}')
             self.exit_code = 1
         except Exception as err:  # noqa: BLE001 - a context shut down mid-publish, etc.
-            if rclpy.ok(self.context):
+            if self.context.ok() or not isinstance(err, RuntimeError):
                 self.get_logger().error(f'playback stopped: {err!r}')
                 self.exit_code = 1
         finally:
@@ -109,7 +114,7 @@ class BagPlayerNode(Node):
         offset = float(self.get_parameter('start_offset').value)
         wall0 = bag0 = None
         for msg in read_messages(self.bag, self._topics, offset):
-            if not rclpy.ok(self.context):
+            if not self.context.ok():
                 return
             rate = float(self.get_parameter('rate').value)
             if wall0 is None:

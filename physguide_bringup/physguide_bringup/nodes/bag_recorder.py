@@ -9,6 +9,7 @@ clock, so /clock when ``use_sim_time`` is set).
 
 from __future__ import annotations
 
+import sys
 import threading
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -101,8 +102,12 @@ class BagRecorderNode(Node):
                 self._writer.close()
                 self._writer = None
                 total = sum(self.counts.values())
-                self.get_logger().info(f'bag closed: {total} messages '
-                                       + ', '.join(f'{t}={n}' for t, n in sorted(self.counts.items())))
+                text = (f'bag closed: {total} messages '
+                        + ', '.join(f'{t}={n}' for t, n in sorted(self.counts.items())))
+                if self.context.ok():
+                    self.get_logger().info(text)
+                else:   # after Ctrl-C the context is gone; rosout cannot take the line
+                    print(f'[{self.get_name()}] {text}', file=sys.stderr, flush=True)
 
     def destroy_node(self) -> None:
         self.close()

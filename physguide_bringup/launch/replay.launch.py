@@ -1,0 +1,53 @@
+"""Replay a bag through the physguide graph and record the outputs.
+
+    ros2 launch physguide_bringup replay.launch.py bag:=<bag dir> [output:=<new bag dir>]
+        [rate:=1.0] [config:=<replay graph.yaml>]
+
+The graph comes from the same YAML that `physguide run` reads (default
+config/replay.yaml): bag_player plays `bag`, bag_recorder writes `output`.
+The launch ends when the bag has been played (bag_player exits).
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import (DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler,
+                            TimerAction)
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
+from launch.substitutions import LaunchConfiguration
+
+from physguide_bringup.launch_support import graph_from_launch, network_actions, node_actions
+
+
+def _nodes(context):
+    overrides = {'bag_player.bag': LaunchConfiguration('bag').perform(context),
+                 'bag_player.rate': float(LaunchConfiguration('rate').perform(context))}
+    output = LaunchConfiguration('output').perform(context)
+    if output:
+        overrides['bag_recorder.output'] = output
+    graph = graph_from_launch(LaunchConfiguration('config').perform(context), overrides)
+    actions = node_actions(graph)
+    player = [a for a, e in zip(actions, graph.nodes) if e.name in graph.stop_when_finished]
+    for action in player:
+        actions.append(RegisterEventHandler(OnProcessExit(
+            target_action=action,
+            on_exit=[TimerAction(period=graph.drain_s,   # let the last outputs reach the recorder
+                                 actions=[EmitEvent(event=Shutdown(reason='bag played'))])])))
+    return actions
+
+
+def generate_launch_description():
+    share = get_package_share_directory('physguide_bringup')
+    return LaunchDescription([
+        DeclareLaunchArgument('bag', description='rosbag2 bag directory to play'),
+        DeclareLaunchArgument('output', default_value='',
+                              description='bag directory to record the outputs to (must not exist); '
+                                          'empty: the config default'),
+        DeclareLaunchArgument('rate', default_value='1.0', description='playback speed factor'),
+        DeclareLaunchArgument('config', default_value=os.path.join(share, 'config', 'replay.yaml'),
+                              description='replay graph YAML'),
+        *network_actions(),
+        OpaqueFunction(function=_nodes),
+    ])
