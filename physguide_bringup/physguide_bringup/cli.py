@@ -4,6 +4,7 @@
     physguide bag play <bag> [--rate R] [--loop] [--start-offset S]
     physguide bag record -o <bag> [--storage mcap|sqlite3] <topics...>
     physguide bag info <bag>
+    physguide bench dds [--json out.json]
     physguide demo [--out DIR]
 
 Every subcommand has ``--help``. ROS processes started from here use the
@@ -113,6 +114,13 @@ def cmd_demo(args) -> int:
     return run_demo(out_dir=args.out, processes=args.processes, frames=args.frames)
 
 
+# --- bench -----------------------------------------------------------------------
+
+def cmd_bench_dds(args) -> int:
+    from .bench_dds import run_bench
+    return run_bench(count=args.count, rate=args.rate, json_path=args.json)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog='physguide',
@@ -172,6 +180,21 @@ def build_parser() -> argparse.ArgumentParser:
                                        'Exit 1 with a clear message for a missing, truncated or corrupt bag.')
     info.add_argument('bag', help='bag directory')
     info.set_defaults(func=cmd_bag_info)
+
+    be = sub.add_parser('bench', help='benchmarks (they print figures; tests check correctness)',
+                        description='Benchmarks of the stack. Each is bounded in count and time and '
+                                    'talks over loopback only.')
+    besub = be.add_subparsers(dest='bench_command', metavar='<benchmark>')
+    besub.required = True
+    dds = besub.add_parser('dds', help='cross-process latency and loss: shipped DDS profile vs defaults',
+                           description='Publish keypoints (reliable) and 640x480 rgb8 images (best effort) '
+                                       'from one process to another at a fixed rate, with the shipped '
+                                       'Fast DDS profile and with Fast DDS defaults; print received counts '
+                                       'and latency percentiles.')
+    dds.add_argument('--count', type=int, default=150, help='messages per case (default 150)')
+    dds.add_argument('--rate', type=float, default=30.0, help='publish rate in Hz (default 30)')
+    dds.add_argument('--json', help='also write the figures to this JSON file')
+    dds.set_defaults(func=cmd_bench_dds)
 
     d = sub.add_parser('demo', help='run the main job on the embedded sample input',
                        description='Build (or reuse) the sample keypoint bag, play it through the node '

@@ -86,10 +86,11 @@ def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
             for node in nodes:
                 executor.add_node(node)
             watched = [n for n in nodes if n.get_name() in graph.stop_when_finished]
+            spinner = threading.Thread(target=executor.spin, name='physguide-executor', daemon=True)
+            spinner.start()
             drain_until = None
             code = EXIT_OK
-            while not stop.event.is_set():
-                executor.spin_once(timeout_sec=0.05)
+            while not stop.event.wait(0.05):
                 failed = [n for n in nodes if getattr(n, 'exit_code', 0)]
                 if failed:
                     _log(f'node {failed[0].get_name()!r} failed; stopping the graph')
@@ -101,11 +102,14 @@ def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
                     drain_until = time.monotonic() + graph.drain_s
                 if drain_until is not None and time.monotonic() >= drain_until:
                     break
+                if not spinner.is_alive():
+                    _log('the executor stopped unexpectedly; stopping the graph')
+                    code = EXIT_NODE_FAILED
+                    break
             if stop.signum is not None:
                 _log(f'received {signal.Signals(stop.signum).name}; stopping')
-            for node in nodes:
-                executor.remove_node(node)
             executor.shutdown(timeout_sec=5.0)
+            spinner.join(timeout=5.0)
             return code
         finally:
             for node in reversed(nodes):

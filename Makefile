@@ -1,0 +1,33 @@
+# physguide: pip-mode entry points. `make demo` and `make test` set up
+# everything they need (make setup) on first use.
+PY := .venv/bin/python
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export FASTDDS_DEFAULT_PROFILES_FILE ?= $(CURDIR)/physguide_bringup/config/fastdds_localhost.xml
+export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
+
+.PHONY: setup demo test bench clean help
+
+help:
+	@echo "make setup   create .venv with ROS 2 Kilted wheels and pinned deps, build physguide_msgs"
+	@echo "make demo    run the main job on the embedded sample input (writes build/demo/)"
+	@echo "make test    run every test (unit, DDS integration, bag round trips, launch tests where installed)"
+	@echo "make bench   run the benchmarks and write build/bench/*.json"
+	@echo "make clean   remove build/ (keeps .venv)"
+
+setup:
+	@bash tools/setup.sh
+
+demo: setup
+	$(PY) -m physguide_bringup.cli demo --out build/demo
+
+# pytest exits 5 when it collects no tests: that is a failure here.
+test: setup
+	@$(PY) -m pytest; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
+
+bench: setup
+	@mkdir -p build/bench
+	$(PY) -m physguide_bringup.cli bench dds --json build/bench/dds.json
+
+clean:
+	rm -rf build
