@@ -6,16 +6,17 @@
 # it depends on changed.
 #
 # Environment: PYTHON (interpreter to build the venv from, default python3.11
-# or python3), VENV (default .venv), PHYSGUIDE_SETUP_VERBOSE=1 to show logs.
+# or python3), VENV (default .venv), PHYSGUIDE_REQUIREMENTS (default
+# requirements/pip-mode.txt), PHYSGUIDE_SETUP_LOGS (default build/setup-logs).
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 VENV="${VENV:-$ROOT/.venv}"
 STAMPS="$VENV/.physguide"
-LOGDIR="$ROOT/build/setup-logs"
+LOGDIR="${PHYSGUIDE_SETUP_LOGS:-$ROOT/build/setup-logs}"
 BUILD="$ROOT/build/physguide_msgs"
-REQ="$ROOT/requirements/pip-mode.txt"
+REQ="${PHYSGUIDE_REQUIREMENTS:-$ROOT/requirements/pip-mode.txt}"
 CMAKE_FIX="$ROOT/tools/cmake/drop_missing_include_dirs.cmake"
 mkdir -p "$LOGDIR"
 

@@ -119,6 +119,28 @@ def open_reader(path: str | os.PathLike):
     return reader
 
 
+def bag_summary(path: str | os.PathLike) -> BagInfo:
+    """Summary of a bag from its metadata and index only (cheap; does not read the messages).
+
+    Broken metadata and files whose header or footer is damaged are found here;
+    damage inside the data surfaces when the messages are read."""
+    path = Path(path)
+    reader = open_reader(path)
+    try:
+        topics = tuple(sorted((TopicInfo(c.topic, c.msgtype, c.msgcount) for c in reader.connections),
+                              key=lambda t: t.name))
+        count = reader.message_count
+        end = reader.end_time - 1 if count else 0     # rosbags' end_time is one past the last stamp
+        return BagInfo(str(path), _storage_of(path), reader.start_time if count else 0, end, count, topics)
+    except Exception as err:  # noqa: BLE001
+        raise BagError(f'{path}: cannot read the bag index: {err}') from None
+    finally:
+        try:
+            reader.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+
 def bag_info(path: str | os.PathLike) -> BagInfo:
     """Summary of a bag. Reads every message once, so truncated or corrupt data is found here."""
     path = Path(path)

@@ -71,11 +71,6 @@ def cmd_bag_info(args) -> int:
 
 
 def cmd_bag_play(args) -> int:
-    from .bagio import BagError, bag_info
-    try:
-        bag_info(args.bag)      # clear error before any ROS set-up
-    except BagError as err:
-        return _err('physguide bag play', str(err))
     from rclpy.parameter import Parameter
 
     from .nodes._main import run_standalone
@@ -88,14 +83,11 @@ def cmd_bag_play(args) -> int:
     }
     if args.topics:
         params['topics'] = list(args.topics)
-    return run_standalone(BagPlayerNode,
+    return run_standalone(BagPlayerNode, label='physguide bag play: error',
                           parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
 
 
 def cmd_bag_record(args) -> int:
-    from pathlib import Path
-    if Path(args.output).exists():
-        return _err('physguide bag record', f'{args.output}: already exists; choose a new output path')
     from rclpy.parameter import Parameter
 
     from .nodes._main import run_standalone
@@ -103,7 +95,7 @@ def cmd_bag_record(args) -> int:
     params = {'output': str(args.output), 'topics': list(args.topics),
               'storage': 'sqlite3' if args.sqlite3 else args.storage,
               'max_messages': int(args.max_messages)}
-    return run_standalone(BagRecorderNode,
+    return run_standalone(BagRecorderNode, label='physguide bag record: error',
                           parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
 
 

@@ -74,3 +74,11 @@ def test_truncated_mcap_is_reported(tmp_path):
     mcap.write_bytes(data[: len(data) // 2])
     with pytest.raises(BagError, match='bag'):
         bag_info(tmp_path / 'bag')
+
+
+def test_summary_from_index_matches_full_read(tmp_path):
+    from physguide_bringup.bagio import bag_summary
+    write_sample_bag(tmp_path / 'bag', frames=50)
+    quick, full = bag_summary(tmp_path / 'bag'), bag_info(tmp_path / 'bag')
+    assert quick.topics == full.topics
+    assert (quick.message_count, quick.start_ns, quick.end_ns) == (full.message_count, full.start_ns, full.end_ns)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 
-def run_standalone(node_cls, args=None, **node_kwargs) -> int:
+def run_standalone(node_cls, args=None, label: str | None = None, **node_kwargs) -> int:
     """Spin one node until Ctrl-C / SIGTERM, or until it sets ``node.finished``.
 
     Returns the process exit code: 0 on a clean stop, 1 when the node could not
@@ -20,7 +20,8 @@ def run_standalone(node_cls, args=None, **node_kwargs) -> int:
             try:
                 node = node_cls(**node_kwargs)
             except Exception as err:  # noqa: BLE001 - report any start-up failure in one line
-                print(f'[{node_cls.__name__}] failed to start: {err}', file=sys.stderr, flush=True)
+                prefix = label or f'{node_cls.__name__}: failed to start'
+                print(f'{prefix}: {err}', file=sys.stderr, flush=True)
                 return 1
             executor = SingleThreadedExecutor()
             executor.add_node(node)

@@ -15,7 +15,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from ..bagio import BagError, bag_info, read_messages
+from ..bagio import BagError, bag_summary, read_messages
 from ..msgtypes import message_class
 from ._main import run_standalone
 
@@ -54,7 +54,7 @@ class BagPlayerNode(Node):
         if not self.bag:
             raise BagError('parameter "bag" is empty: give the bag directory to play')
         topics = [t for t in self.get_parameter('topics').value if t]
-        info = bag_info(self.bag)          # validates the whole bag up front (raises BagError)
+        info = bag_summary(self.bag)       # metadata and index only; damage inside shows while playing
         if topics:
             missing = sorted(set(topics) - {t.name for t in info.topics})
             if missing:
@@ -132,7 +132,7 @@ class BagPlayerNode(Node):
 
 
 def main(args=None) -> int:
-    return run_standalone(BagPlayerNode, args)
+    return run_standalone(BagPlayerNode, args, label='bag_player: failed to start')
 
 
 if __name__ == '__main__':

@@ -115,7 +115,7 @@ class BagRecorderNode(Node):
 
 
 def main(args=None) -> int:
-    return run_standalone(BagRecorderNode, args)
+    return run_standalone(BagRecorderNode, args, label='bag_recorder: failed to start')
 
 
 if __name__ == '__main__':

@@ -19,7 +19,6 @@ from physguide_msgs.msg import Keypoints2D, TrackingStatus
 
 from ..conversions import coco17_to_keypoints_msg, keypoints_msg_to_arrays
 from ..keypoints import CheckConfig, check_frame
-from ._main import run_standalone
 
 
 class KeypointsCheckNode(Node):
@@ -78,7 +77,21 @@ class KeypointsCheckNode(Node):
 
 
 def main(args=None) -> int:
-    return run_standalone(KeypointsCheckNode, args)
+    import sys
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    try:
+        with rclpy.init(args=args):
+            try:
+                node = KeypointsCheckNode()
+            except Exception as err:  # noqa: BLE001 - one line, no traceback
+                print(f'keypoints_check: failed to start: {err}', file=sys.stderr, flush=True)
+                return 1
+            rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    return 0
 
 
 if __name__ == '__main__':
