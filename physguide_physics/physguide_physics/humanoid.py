@@ -1,0 +1,493 @@
+"""The physguide humanoid: MJCF for MuJoCo 4.0.1 and a URDF twin, from bone offsets and body mass.
+
+The body follows the canonical 24-joint skeleton (:mod:`physguide_physics.skeleton`): one
+body per joint (``left_hip`` is the thigh, ``left_knee`` the shank, ``left_wrist`` the
+hand, ...) except the hands' end points, which are sites. Each joint is one to three
+hinges named ``<joint>_<axis>`` (x forward, y left, z up in the rest pose: standing,
+arms at the sides, facing +x), so that a JointState is natural. Positive angles are the
+named anatomical motion on both sides (the right side's axes are mirrored).
+
+Sources:
+* segment masses, centres of mass and radii of gyration: de Leva P. (1996), "Adjustments
+  to Zatsiorsky-Seluyanov's segment inertia parameters", J. Biomech. 29(9):1223-1230
+  (male table; the trunk's upper part gives the collars 1 % each, the head's the neck 1.5 %);
+* default proportions and foot geometry: Winter D.A. (2009), "Biomechanics and Motor
+  Control of Human Movement", 4th ed., segment lengths as fractions of height;
+* joint ranges: American Academy of Orthopaedic Surgeons (1965), "Joint Motion: Method of
+  Measuring and Recording", and Soucie J.M. et al. (2011), "Range of motion measurements:
+  reference values", Haemophilia 17(3):500-507; widened by about 10 degrees so that
+  motion capture of athletic motion stays inside them;
+* actuator strength: peak joint torques per kilogram of body mass of the order reported
+  by Anderson D.E. et al. (2007), J. Biomech. 40(14):3105-3113.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .skeleton import JOINTS, PARENTS, SkeletonError
+
+G = 9.81
+
+# --- hinges: (axis name, axis for the LEFT side, range min, range max in degrees) ---------------
+# Axes are such that a positive angle is the named motion (left side); the right side mirrors them.
+_X, _Y, _Z = (1.0, 0, 0), (0, 1.0, 0), (0, 0, 1.0)
+_NX, _NY, _NZ = (-1.0, 0, 0), (0, -1.0, 0), (0, 0, -1.0)
+_SPINE = (('x', _X, -30, 30), ('y', _Y, -30, 45), ('z', _Z, -35, 35))
+HINGES: dict[str, tuple] = {
+    'left_hip': (('x', _X, -35, 70), ('y', _NY, -35, 140), ('z', _NZ, -55, 55)),   # abd, flex, int. rot.
+    'left_knee': (('y', _Y, -5, 160),),                                             # flexion
+    'left_ankle': (('x', _NX, -30, 45), ('y', _Y, -30, 60), ('z', _Z, -35, 35)),     # inv, plantarflex, abd
+    'left_foot': (('y', _NY, -50, 70),),                                            # toe extension
+    'spine1': _SPINE, 'spine2': _SPINE, 'spine3': _SPINE,
+    'neck': (('x', _X, -45, 45), ('y', _Y, -55, 70), ('z', _Z, -80, 80)),
+    'head': (('x', _X, -35, 35), ('y', _Y, -35, 45), ('z', _Z, -45, 45)),
+    'left_collar': (('x', _X, -20, 45), ('y', _Y, -25, 25), ('z', _NZ, -30, 35)),    # elevation, tilt, protraction
+    'left_shoulder': (('x', _X, -40, 180), ('y', _NY, -70, 190), ('z', _NZ, -110, 110)),  # abd, flex, int. rot.
+    'left_elbow': (('y', _NY, -10, 160),),                                          # flexion
+    'left_wrist': (('x', _NX, -80, 90), ('y', _Y, -40, 40)),                        # flexion, deviation
+}
+
+# --- de Leva (1996): body -> (mass fraction, CoM fraction along the main child offset,
+#     radii of gyration as fractions of segment length: transverse, sagittal, longitudinal)
+SEGMENTS: dict[str, tuple[float, float, tuple[float, float, float]]] = {
+    'pelvis': (0.1117, 0.389, (0.551, 0.615, 0.587)),
+    'spine1': (0.08165, 0.5, (0.383, 0.482, 0.468)),
+    'spine2': (0.08165, 0.5, (0.383, 0.482, 0.468)),
+    'spine3': (0.1396, 0.5, (0.320, 0.505, 0.465)),
+    'neck': (0.015, 0.5, (0.3, 0.3, 0.3)),
+    'head': (0.0544, 0.5, (0.362, 0.376, 0.312)),
+    'left_collar': (0.01, 0.5, (0.3, 0.3, 0.1)),
+    'left_shoulder': (0.0271, 0.5772, (0.269, 0.285, 0.158)),
+    'left_elbow': (0.0162, 0.4574, (0.265, 0.276, 0.121)),
+    'left_wrist': (0.0061, 0.79, (0.513, 0.628, 0.401)),
+    'left_hip': (0.1416, 0.4095, (0.329, 0.329, 0.149)),
+    'left_knee': (0.0433, 0.4459, (0.249, 0.255, 0.103)),
+    'left_ankle': (0.0117, 0.4415, (0.245, 0.257, 0.124)),
+    'left_foot': (0.002, 0.5, (0.3, 0.3, 0.3)),
+}
+
+#: Peak torque per kg of body mass (N m / kg) by joint; actuator ctrlrange is this times the mass.
+STRENGTH = {'left_hip': 2.5, 'left_knee': 2.5, 'left_ankle': 2.0, 'left_foot': 0.4,
+            'spine1': 2.5, 'spine2': 2.5, 'spine3': 2.0, 'neck': 0.6, 'head': 0.3,
+            'left_collar': 0.8, 'left_shoulder': 1.2, 'left_elbow': 0.8, 'left_wrist': 0.25}
+
+# --- default rest offsets (fractions of height; x forward, y left, z up), Winter (2009) ------------
+_TEMPLATE = {
+    'left_hip': (0.0, 0.035, -0.053), 'left_knee': (0.0, 0.0, -0.245), 'left_ankle': (0.0, 0.0, -0.246),
+    'left_foot': (0.072, 0.0, -0.027),
+    'spine1': (0.0, 0.0, 0.065), 'spine2': (0.0, 0.0, 0.075), 'spine3': (0.0, 0.0, 0.030),
+    'neck': (0.0, 0.0, 0.120), 'head': (0.0, 0.0, 0.050),
+    'left_collar': (0.0, 0.026, 0.066), 'left_shoulder': (0.0, 0.070, 0.010),
+    'left_elbow': (0.0, 0.0, -0.186), 'left_wrist': (0.0, 0.0, -0.146), 'left_hand': (0.0, 0.0, -0.065),
+}
+ANKLE_HEIGHT, TOE_HEIGHT = 0.039, 0.012    # fractions of height, Winter (2009)
+HEEL_BACK = 0.04                            # heel behind the ankle, fraction of height
+
+#: COCO-17 face sites on the head body, offsets from the head joint (fractions of height).
+FACE_SITES = {'nose': (0.062, 0.0, 0.035), 'left_eye': (0.050, 0.018, 0.052),
+              'right_eye': (0.050, -0.018, 0.052), 'left_ear': (-0.005, 0.043, 0.040),
+              'right_ear': (-0.005, -0.043, 0.040)}
+
+#: COCO-17 keypoint -> canonical joint site (face keypoints are head sites).
+COCO17_SITES = ('nose', 'left_eye', 'right_eye', 'left_ear', 'right_ear',
+                'left_shoulder', 'right_shoulder', 'left_elbow', 'right_elbow', 'left_wrist',
+                'right_wrist', 'left_hip', 'right_hip', 'left_knee', 'right_knee', 'left_ankle', 'right_ankle')
+
+#: Bodies that can touch the floor, watched for contacts (feet at least).
+CONTACT_BODIES = ('left_ankle', 'right_ankle', 'left_foot', 'right_foot', 'left_knee', 'right_knee',
+                  'left_wrist', 'right_wrist', 'pelvis')
+
+
+#: Canonical joints that are bodies (the hands' end points are sites on the wrist bodies).
+BODIES = tuple(j for j in JOINTS if j not in ('left_hand', 'right_hand'))
+
+
+class HumanoidError(ValueError):
+    """Body dimensions that cannot make a humanoid."""
+
+
+def _left(name: str) -> str:
+    return name.replace('right_', 'left_')
+
+
+def _mirror_vec(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    return np.array([v[0], -v[1], v[2]])
+
+
+def _mirror_axis(a) -> np.ndarray:
+    a = np.asarray(a, dtype=np.float64)
+    return np.array([-a[0], a[1], -a[2]])
+
+
+def hinges_of(joint: str) -> tuple:
+    """(hinge name, axis, lo, hi) of a canonical joint, right side mirrored; () for the root/hands."""
+    spec = HINGES.get(_left(joint), ())
+    right = joint.startswith('right_')
+    return tuple((f'{joint}_{ax}', _mirror_axis(v) if right else np.asarray(v, float), lo, hi)
+                 for ax, v, lo, hi in spec)
+
+
+def hinge_names() -> list[str]:
+    """All hinge names in model order (the URDF's and JointState's joint names)."""
+    return [h[0] for j in BODIES[1:] for h in hinges_of(j)]
+
+
+@dataclass(frozen=True)
+class BodyDims:
+    """Dimensions of one body: rest offsets of the canonical joints, height and mass."""
+
+    height: float                       #: standing height in metres
+    mass: float                         #: body mass in kg
+    offsets: dict = field(default_factory=dict)   #: joint -> (3,) rest offset from its parent (m)
+
+    @staticmethod
+    def standard(height: float = 1.75, mass: float | None = None) -> 'BodyDims':
+        """Average proportions (Winter 2009) scaled to ``height``; mass from BMI 22 if not given."""
+        if not 0.5 <= height <= 2.6:
+            raise HumanoidError(f'height {height} m is outside 0.5 to 2.6 m')
+        offsets = {}
+        for j in JOINTS[1:]:
+            offsets[j] = _scaled(j, height)
+        return BodyDims(height, float(mass if mass is not None else 22.0 * height ** 2), offsets)
+
+    @staticmethod
+    def fit(positions: np.ndarray, height: float, mass: float | None = None) -> 'BodyDims':
+        """Fit to canonical joint positions (F, 24, 3) in metres: bone lengths from the data
+        (median over frames, left and right averaged), directions from the template, and the
+        branching offsets (pelvis to hips and spine, spine3 to neck and collars) measured in
+        their parent's frame."""
+        pos = np.asarray(positions, dtype=np.float64)
+        if pos.ndim != 3 or pos.shape[1:] != (len(JOINTS), 3):
+            raise HumanoidError(f'expected positions (F, {len(JOINTS)}, 3), got {pos.shape}')
+        idx = {n: i for i, n in enumerate(JOINTS)}
+        offsets = {}
+        for j in JOINTS[1:]:
+            p = PARENTS[idx[j]]
+            length = float(np.median(np.linalg.norm(pos[:, idx[j]] - pos[:, p], axis=-1)))
+            other = j.replace('left_', 'right_') if j.startswith('left_') else j.replace('right_', 'left_')
+            if other != j:
+                length = 0.5 * (length + float(np.median(np.linalg.norm(
+                    pos[:, idx[other]] - pos[:, PARENTS[idx[other]]], axis=-1))))
+            t = np.asarray(_scaled(j, height))
+            offsets[j] = t / max(np.linalg.norm(t), 1e-9) * length
+        # branching offsets in the parent's frame
+        for parent, lat_l, lat_r, up_child, kids in (
+                ('pelvis', 'left_hip', 'right_hip', 'spine1', ('left_hip', 'right_hip', 'spine1')),
+                ('spine3', 'left_collar', 'right_collar', 'neck', ('left_collar', 'right_collar', 'neck'))):
+            frame = _frames(pos[:, idx[parent]], pos[:, idx[lat_l]], pos[:, idx[lat_r]], pos[:, idx[up_child]])
+            local = {k: np.median(np.einsum('fji,fj->fi', frame, pos[:, idx[k]] - pos[:, idx[parent]]), axis=0)
+                     for k in kids}
+            left = 0.5 * (local[kids[0]] + _mirror_vec(local[kids[1]]))
+            offsets[kids[0]], offsets[kids[1]] = left, _mirror_vec(left)
+            offsets[kids[2]] = np.array([local[kids[2]][0], 0.0, local[kids[2]][2]])
+        if any(np.linalg.norm(offsets[j]) < 1e-3 for j in JOINTS[1:]):
+            short = [j for j in JOINTS[1:] if np.linalg.norm(offsets[j]) < 1e-3]
+            raise HumanoidError(f'bones of zero length: {", ".join(short)}')
+        return BodyDims(float(height), float(mass if mass is not None else 22.0 * height ** 2), offsets)
+
+    def offset(self, joint: str) -> np.ndarray:
+        return np.asarray(self.offsets[joint], dtype=np.float64)
+
+    def rest_positions(self) -> np.ndarray:
+        """(24, 3) joint positions in the rest pose, feet on the floor (z = 0 under the soles)."""
+        pos = np.zeros((len(JOINTS), 3))
+        for i, j in enumerate(JOINTS[1:], 1):
+            pos[i] = pos[PARENTS[i]] + self.offset(j)
+        ankle_z = 0.5 * (pos[JOINTS.index('left_ankle'), 2] + pos[JOINTS.index('right_ankle'), 2])
+        pos[:, 2] += ANKLE_HEIGHT * self.height - ankle_z
+        return pos
+
+
+def _scaled(joint: str, height: float) -> tuple:
+    v = np.asarray(_TEMPLATE[_left(joint)]) * height
+    return tuple(_mirror_vec(v) if joint.startswith('right_') else v)
+
+
+def _frames(origin, lat_l, lat_r, up_child) -> np.ndarray:
+    """(F, 3, 3) rows x (forward), y (left), z (up) of a body frame from landmarks."""
+    y = lat_l - lat_r
+    y /= np.linalg.norm(y, axis=-1, keepdims=True)
+    up = up_child - origin
+    x = np.cross(y, up)
+    x /= np.linalg.norm(x, axis=-1, keepdims=True)
+    z = np.cross(x, y)
+    return np.stack([x, y, z], axis=1)
+
+
+def _main_child(joint: str) -> str | None:
+    kids = [JOINTS[i] for i, p in enumerate(PARENTS) if p >= 0 and JOINTS[p] == joint]
+    if not kids:
+        return None
+    for pref in ('spine1', 'neck', 'head'):
+        if pref in kids:
+            return pref
+    return kids[0]
+
+
+def _segment_vector(dims: BodyDims, joint: str) -> np.ndarray:
+    """Vector from a body's origin to the end of its segment (main child, or a fixed extent)."""
+    h = dims.height
+    if joint == 'head':
+        return np.array([0.0, 0.0, 0.13 * h])
+    if _left(joint) == 'left_wrist':
+        return dims.offset(joint.replace('wrist', 'hand'))
+    if _left(joint) == 'left_foot':
+        return np.array([0.045 * h, 0.0, 0.0])
+    if _left(joint) == 'left_ankle':
+        v = dims.offset(joint.replace('ankle', 'foot'))
+        return np.array([v[0] + HEEL_BACK * h, 0.0, 0.0])
+    child = _main_child(joint)
+    return dims.offset(child)
+
+
+def _inertial(dims: BodyDims, joint: str) -> tuple[float, np.ndarray, np.ndarray]:
+    """(mass, CoM position in the body frame, 3x3 inertia about the CoM) of a body."""
+    frac, com_frac, radii = SEGMENTS[_left(joint)]
+    mass = frac * dims.mass
+    seg = _segment_vector(dims, joint)
+    length = max(float(np.linalg.norm(seg)), 0.02 * dims.height)
+    if _left(joint) == 'left_ankle':
+        com = np.array([-HEEL_BACK * dims.height + com_frac * length, 0.0,
+                        -0.5 * ANKLE_HEIGHT * dims.height])
+    elif joint == 'head':
+        com = np.array([0.015 * dims.height, 0.0, 0.05 * dims.height])
+    else:
+        com = com_frac * seg
+    axis = seg / max(np.linalg.norm(seg), 1e-9)
+    # principal frame: longitudinal along the segment
+    helper = np.array([0.0, 1.0, 0.0]) if abs(axis[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = np.cross(helper, axis)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    r_t, r_s, r_l = (np.asarray(radii) * length) ** 2 * mass
+    rot = np.stack([e1, e2, axis], axis=1)
+    inertia = rot @ np.diag([r_t, r_s, r_l]) @ rot.T
+    return mass, com, inertia
+
+
+def _fmt(v) -> str:
+    return ' '.join(f'{float(x):.6g}' for x in np.ravel(v))
+
+
+@dataclass(frozen=True)
+class Humanoid:
+    """A generated humanoid: its MJCF and URDF text, names, and control gains."""
+
+    dims: BodyDims
+    mjcf: str
+    urdf: str
+    hinges: tuple[str, ...]            #: hinge names, in qpos order after the 7 root coordinates
+    ctrl_limit: np.ndarray             #: (n_hinges,) peak torque per hinge (N m), the servos' forcerange
+    kp: np.ndarray                     #: (n_hinges,) servo stiffness (N m / rad)
+    kd: np.ndarray                     #: (n_hinges,) servo damping (N m s / rad)
+    standing_height: float             #: root (pelvis) height in the rest pose, feet on the floor
+
+    def qpos_names(self) -> list[str]:
+        return ['root_x', 'root_y', 'root_z', 'root_qw', 'root_qx', 'root_qy', 'root_qz', *self.hinges]
+
+    def rest_qpos(self) -> np.ndarray:
+        q = np.zeros(7 + len(self.hinges))
+        q[2] = self.standing_height
+        q[3] = 1.0
+        return q
+
+    def model(self):
+        """A fresh mujoco.MjModel (imports mujoco)."""
+        import mujoco
+        return mujoco.MjModel.from_xml_string(self.mjcf)
+
+
+def build_humanoid(dims: BodyDims, name: str = 'physguide_humanoid', floor: bool = True,
+                   timestep: float = 0.005) -> Humanoid:
+    """Generate the MJCF and URDF of a humanoid with ``dims``."""
+    if dims.mass <= 0 or dims.height <= 0:
+        raise HumanoidError(f'mass and height must be positive (got {dims.mass} kg, {dims.height} m)')
+    missing = [j for j in JOINTS[1:] if j not in dims.offsets]
+    if missing:
+        raise SkeletonError(f'offsets missing for {", ".join(missing)}')
+    h, m_body = dims.height, dims.mass
+    rest = dims.rest_positions()
+    root_z = float(rest[0, 2])
+
+    mj = ET.Element('mujoco', model=name)
+    ET.SubElement(mj, 'compiler', angle='degree', autolimits='true')   # ranges in degrees; qpos in radians
+    ET.SubElement(mj, 'option', timestep=f'{timestep:g}', integrator='implicitfast')
+    default = ET.SubElement(mj, 'default')
+    ET.SubElement(default, 'joint', type='hinge', armature=f'{0.01 * m_body / 70:.4g}',
+                  damping=f'{0.5 * m_body / 70:.4g}', limited='true')
+    ET.SubElement(default, 'geom', contype='1', conaffinity='0', condim='3', friction='1.0 0.02 0.002',
+                  solref='0.01 1', solimp='0.95 0.99 0.001', rgba='0.75 0.62 0.52 1')
+    ET.SubElement(default, 'site', size=f'{0.008 * h:.4g}', rgba='0.2 0.4 0.9 1', group='3')
+    asset = ET.SubElement(mj, 'asset')
+    ET.SubElement(asset, 'texture', name='grid', type='2d', builtin='checker', width='256', height='256',
+                  rgb1='0.35 0.4 0.45', rgb2='0.45 0.5 0.55')
+    ET.SubElement(asset, 'material', name='grid', texture='grid', texrepeat='8 8', reflectance='0.1')
+    world = ET.SubElement(mj, 'worldbody')
+    ET.SubElement(world, 'light', pos='0 0 4', dir='0 0 -1', directional='true')
+    if floor:
+        ET.SubElement(world, 'geom', name='floor', type='plane', size='20 20 0.1', material='grid',
+                      contype='0', conaffinity='1', condim='3', friction='1.0 0.02 0.002')
+    bodies = {}
+    ctrl, kp, kd, hinges = [], [], [], []
+    for i, j in enumerate(JOINTS):
+        if j not in BODIES:
+            continue
+        parent_el = world if i == 0 else bodies[JOINTS[PARENTS[i]]]
+        pos = np.array([0.0, 0.0, root_z]) if i == 0 else dims.offset(j)
+        body = ET.SubElement(parent_el, 'body', name=j, pos=_fmt(pos))
+        bodies[j] = body
+        mass, com, inertia = _inertial(dims, j)
+        ET.SubElement(body, 'inertial', pos=_fmt(com), mass=f'{mass:.6g}',
+                      fullinertia=_fmt([inertia[0, 0], inertia[1, 1], inertia[2, 2],
+                                        inertia[0, 1], inertia[0, 2], inertia[1, 2]]))
+        if i == 0:
+            ET.SubElement(body, 'freejoint', name='root')
+        for hname, axis, lo, hi in hinges_of(j):
+            ET.SubElement(body, 'joint', name=hname, axis=_fmt(axis), range=f'{lo:g} {hi:g}')
+            strength = STRENGTH[_left(j)] * m_body
+            hinges.append(hname)
+            ctrl.append(strength)
+            kp.append(strength / 0.5)                 # saturates at half a radian of error
+            kd.append(0.05 * strength / 0.5)          # 50 ms time constant
+        _add_geoms(body, dims, j)
+        ET.SubElement(body, 'site', name=f'site_{j}', pos='0 0 0')
+        if _left(j) == 'left_wrist':
+            hand = j.replace('wrist', 'hand')
+            ET.SubElement(body, 'site', name=f'site_{hand}', pos=_fmt(dims.offset(hand)))
+        if j == 'head':
+            for face, off in FACE_SITES.items():
+                ET.SubElement(body, 'site', name=f'site_{face}', pos=_fmt(np.asarray(off) * h),
+                              rgba='0.9 0.2 0.2 1')
+    # Position servos (ctrl = target angle, radians): the damping term is integrated implicitly
+    # by implicitfast, which keeps stiff PD stable at 200 Hz; force limited to the joint's strength.
+    # A feed-forward torque (inverse dynamics) goes to qfrc_applied.
+    act = ET.SubElement(mj, 'actuator')
+    for hname, limit, p_gain, d_gain in zip(hinges, ctrl, kp, kd):
+        ET.SubElement(act, 'position', name=hname, joint=hname, kp=f'{p_gain:.5g}', kv=f'{d_gain:.5g}',
+                      forcerange=f'{-limit:.5g} {limit:.5g}', inheritrange='1')
+    ET.indent(mj)
+    mjcf = ET.tostring(mj, encoding='unicode')
+    urdf = _urdf(dims, name, hinges)
+    return Humanoid(dims, mjcf, urdf, tuple(hinges), np.array(ctrl), np.array(kp), np.array(kd), root_z)
+
+
+def _add_geoms(body, dims: BodyDims, joint: str) -> None:
+    h = dims.height
+    lj = _left(joint)
+    radius = {'left_hip': 0.034, 'left_knee': 0.026, 'left_shoulder': 0.022, 'left_elbow': 0.018,
+              'spine1': 0.06, 'spine2': 0.062, 'spine3': 0.06, 'neck': 0.025, 'left_collar': 0.02,
+              'pelvis': 0.06}.get(lj)
+    if lj == 'left_ankle':
+        toe = dims.offset(joint.replace('ankle', 'foot'))
+        ah = ANKLE_HEIGHT * h
+        x0, x1 = -HEEL_BACK * h, toe[0]
+        half = np.array([(x1 - x0) / 2, 0.025 * h, ah / 2])
+        ET.SubElement(body, 'geom', name=f'{joint}_geom', type='box', size=_fmt(half),
+                      pos=_fmt([(x0 + x1) / 2, 0.0, -ah / 2]))
+    elif lj == 'left_foot':
+        th = (ANKLE_HEIGHT * h + dims.offset(joint)[2])     # toe joint height above the sole
+        half = np.array([0.0225 * h, 0.025 * h, max(th, 0.004 * h) / 2])
+        ET.SubElement(body, 'geom', name=f'{joint}_geom', type='box', size=_fmt(half),
+                      pos=_fmt([half[0], 0.0, -th + half[2]]))
+    elif lj == 'left_wrist':
+        hand = dims.offset(joint.replace('wrist', 'hand'))
+        ET.SubElement(body, 'geom', name=f'{joint}_geom', type='capsule', size=f'{0.013 * h:.4g}',
+                      fromto=_fmt(np.concatenate([0.2 * hand, 0.8 * hand])))
+    elif joint == 'head':
+        ET.SubElement(body, 'geom', name='head_geom', type='sphere', size=f'{0.055 * h:.4g}',
+                      pos=_fmt([0.01 * h, 0.0, 0.045 * h]))
+    elif joint == 'pelvis':
+        hip = dims.offset('left_hip')
+        ET.SubElement(body, 'geom', name='pelvis_geom', type='capsule', size=f'{radius * h:.4g}',
+                      fromto=_fmt([0.0, hip[1], 0.3 * hip[2], 0.0, -hip[1], 0.3 * hip[2]]))
+    else:
+        seg = _segment_vector(dims, joint)
+        if lj in ('spine1', 'spine2', 'spine3'):
+            width = 0.06 * h
+            ET.SubElement(body, 'geom', name=f'{joint}_geom', type='capsule', size=f'{radius * h * 0.9:.4g}',
+                          fromto=_fmt([0.0, width, 0.5 * seg[2], 0.0, -width, 0.5 * seg[2]]))
+        else:
+            ET.SubElement(body, 'geom', name=f'{joint}_geom', type='capsule', size=f'{radius * h:.4g}',
+                          fromto=_fmt(np.concatenate([0.1 * seg, 0.9 * seg])))
+
+
+def _urdf(dims: BodyDims, name: str, hinges: list[str]) -> str:
+    """URDF twin: same link (body) names, hinge names and axes; multi-hinge joints chain through
+    massless links ``<hinge>_link`` in the MJCF order (so rotations compose the same way)."""
+    robot = ET.Element('robot', name=name)
+    mat = ET.SubElement(robot, 'material', name='skin')
+    ET.SubElement(mat, 'color', rgba='0.75 0.62 0.52 1')
+
+    def link(lname, inertial=None, visual=None):
+        el = ET.SubElement(robot, 'link', name=lname)
+        if inertial is not None:
+            mass, com, inertia = inertial
+            ine = ET.SubElement(el, 'inertial')
+            ET.SubElement(ine, 'origin', xyz=_fmt(com), rpy='0 0 0')
+            ET.SubElement(ine, 'mass', value=f'{mass:.6g}')
+            ET.SubElement(ine, 'inertia', ixx=f'{inertia[0, 0]:.6g}', iyy=f'{inertia[1, 1]:.6g}',
+                          izz=f'{inertia[2, 2]:.6g}', ixy=f'{inertia[0, 1]:.6g}',
+                          ixz=f'{inertia[0, 2]:.6g}', iyz=f'{inertia[1, 2]:.6g}')
+        if visual is not None:
+            vis = ET.SubElement(el, 'visual')
+            origin, geom = visual
+            ET.SubElement(vis, 'origin', xyz=_fmt(origin[0]), rpy=_fmt(origin[1]))
+            g = ET.SubElement(vis, 'geometry')
+            ET.SubElement(g, geom[0], **geom[1])
+            ET.SubElement(vis, 'material', name='skin')
+        return el
+
+    def joint(jname, jtype, parent, child, xyz, axis=None, limits=None):
+        el = ET.SubElement(robot, 'joint', name=jname, type=jtype)
+        ET.SubElement(el, 'parent', link=parent)
+        ET.SubElement(el, 'child', link=child)
+        ET.SubElement(el, 'origin', xyz=_fmt(xyz), rpy='0 0 0')
+        if axis is not None:
+            ET.SubElement(el, 'axis', xyz=_fmt(axis))
+        if limits is not None:
+            ET.SubElement(el, 'limit', lower=f'{np.deg2rad(limits[0]):.6g}', upper=f'{np.deg2rad(limits[1]):.6g}',
+                          effort=f'{limits[2]:.5g}', velocity='20')
+
+    for i, j in enumerate(JOINTS):
+        if j not in BODIES:
+            continue
+        seg = _segment_vector(dims, j)
+        length = float(np.linalg.norm(seg))
+        # a cylinder along the segment for a viewer
+        axis = seg / max(length, 1e-9)
+        rpy = _rpy_z_to(axis)
+        visual = ((0.5 * seg, rpy), ('cylinder', {'radius': f'{0.02 * dims.height:.4g}', 'length': f'{length:.4g}'}))
+        link(j, _inertial(dims, j), visual)
+        if i == 0:
+            continue
+        parent = JOINTS[PARENTS[i]]
+        chain = hinges_of(j)
+        prev, xyz = parent, dims.offset(j)
+        for k, (hname, ax, lo, hi) in enumerate(chain):
+            child = j if k == len(chain) - 1 else f'{hname}_link'
+            if child != j:
+                link(child)
+            effort = STRENGTH[_left(j)] * dims.mass
+            joint(hname, 'revolute', prev, child, xyz, ax, (lo, hi, effort))
+            prev, xyz = child, np.zeros(3)
+        if not chain:
+            joint(f'{j}_fixed', 'fixed', parent, j, dims.offset(j))
+    for hand in ('left_hand', 'right_hand'):
+        link(hand)
+        joint(f'{hand}_fixed', 'fixed', hand.replace('hand', 'wrist'), hand, dims.offset(hand))
+    ET.indent(robot)
+    assert set(hinges) <= {j.get('name') for j in robot.iter('joint')}
+    return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding='unicode')
+
+
+def _rpy_z_to(axis: np.ndarray) -> np.ndarray:
+    """Roll-pitch-yaw turning +z onto ``axis`` (for URDF cylinder visuals)."""
+    x, y, z = axis
+    pitch = np.arctan2(np.hypot(x, y), z)
+    yaw = np.arctan2(y, x)
+    return np.array([0.0, pitch, yaw])
