@@ -16,7 +16,9 @@ Sources:
 * joint ranges: American Academy of Orthopaedic Surgeons (1965), "Joint Motion: Method of
   Measuring and Recording", and Soucie J.M. et al. (2011), "Range of motion measurements:
   reference values", Haemophilia 17(3):500-507; widened by about 10 degrees so that
-  motion capture of athletic motion stays inside them;
+  motion capture of athletic motion stays inside them, and by more for the spine segments,
+  collars and ankles, whose rest pose here (a straight spine, flat feet) is not the data's
+  neutral curvature;
 * actuator strength: peak joint torques per kilogram of body mass of the order reported
   by Anderson D.E. et al. (2007), J. Biomech. 40(14):3105-3113.
 """
@@ -36,19 +38,19 @@ G = 9.81
 # Axes are such that a positive angle is the named motion (left side); the right side mirrors them.
 _X, _Y, _Z = (1.0, 0, 0), (0, 1.0, 0), (0, 0, 1.0)
 _NX, _NY, _NZ = (-1.0, 0, 0), (0, -1.0, 0), (0, 0, -1.0)
-_SPINE = (('x', _X, -30, 30), ('y', _Y, -30, 45), ('z', _Z, -35, 35))
+_SPINE = (('x', _X, -35, 35), ('y', _Y, -50, 50), ('z', _Z, -40, 40))
 HINGES: dict[str, tuple] = {
     'left_hip': (('x', _X, -35, 70), ('y', _NY, -35, 140), ('z', _NZ, -55, 55)),   # abd, flex, int. rot.
     'left_knee': (('y', _Y, -5, 160),),                                             # flexion
-    'left_ankle': (('x', _NX, -30, 45), ('y', _Y, -30, 60), ('z', _Z, -35, 35)),     # inv, plantarflex, abd
+    'left_ankle': (('x', _NX, -35, 50), ('y', _Y, -45, 70), ('z', _Z, -40, 40)),     # inv, plantarflex, abd
     'left_foot': (('y', _NY, -50, 70),),                                            # toe extension
     'spine1': _SPINE, 'spine2': _SPINE, 'spine3': _SPINE,
     'neck': (('x', _X, -45, 45), ('y', _Y, -55, 70), ('z', _Z, -80, 80)),
     'head': (('x', _X, -35, 35), ('y', _Y, -35, 45), ('z', _Z, -45, 45)),
-    'left_collar': (('x', _X, -20, 45), ('y', _Y, -25, 25), ('z', _NZ, -30, 35)),    # elevation, tilt, protraction
+    'left_collar': (('x', _X, -30, 50), ('y', _Y, -35, 35), ('z', _NZ, -40, 40)),    # elevation, tilt, protraction
     'left_shoulder': (('x', _X, -40, 180), ('y', _NY, -70, 190), ('z', _NZ, -110, 110)),  # abd, flex, int. rot.
     'left_elbow': (('y', _NY, -10, 160),),                                          # flexion
-    'left_wrist': (('x', _NX, -80, 90), ('y', _Y, -40, 40)),                        # flexion, deviation
+    'left_wrist': (('x', _NX, -85, 95), ('y', _Y, -45, 45)),                        # flexion, deviation
 }
 
 # --- de Leva (1996): body -> (mass fraction, CoM fraction along the main child offset,
@@ -180,7 +182,7 @@ class BodyDims:
                 ('pelvis', 'left_hip', 'right_hip', 'spine1', ('left_hip', 'right_hip', 'spine1')),
                 ('spine3', 'left_collar', 'right_collar', 'neck', ('left_collar', 'right_collar', 'neck'))):
             frame = _frames(pos[:, idx[parent]], pos[:, idx[lat_l]], pos[:, idx[lat_r]], pos[:, idx[up_child]])
-            local = {k: np.median(np.einsum('fji,fj->fi', frame, pos[:, idx[k]] - pos[:, idx[parent]]), axis=0)
+            local = {k: np.median(np.einsum('fij,fj->fi', frame, pos[:, idx[k]] - pos[:, idx[parent]]), axis=0)
                      for k in kids}
             left = 0.5 * (local[kids[0]] + _mirror_vec(local[kids[1]]))
             offsets[kids[0]], offsets[kids[1]] = left, _mirror_vec(left)

@@ -59,7 +59,7 @@ RIGS: tuple[Rig, ...] = (
             'pelvis': 'Hips', 'spine1': 'Spine', 'spine2': ('lerp', 'Spine', 'Spine1', 0.5), 'spine3': 'Spine1',
             'neck': 'Neck1', 'head': 'Head',
             **_limbs('{s}UpLeg', '{s}Leg', '{s}Foot', '{s}ToeBase', ('lerp', '{s}Shoulder', '{s}Arm', 0.35),
-                     '{s}Arm', '{s}ForeArm', '{s}Hand', ['{s}FingerBase', '{s}HandIndex1', '{s}Hand_end'])}),
+                     '{s}Arm', '{s}ForeArm', '{s}Hand', ['{s}HandIndex1_end', '{s}HandIndex1', '{s}Hand_end'])}),
     Rig('cmu_hip_knee', 'CMU BVH with LeftHip/LeftKnee naming (Hips, LeftHip, Chest, Chest2, ...)',
         ('Left', 'Right'), {
             'pelvis': 'Hips', 'spine1': 'Chest', 'spine2': ('lerp', 'Chest', 'Chest2', 0.5), 'spine3': 'Chest2',
@@ -196,6 +196,22 @@ def stature_units(canonical: np.ndarray) -> float:
     return (total - 0.55 * float(hip)) / 0.83
 
 
+def _repair_degenerate(canon: np.ndarray, path: str) -> np.ndarray:
+    """Rigs whose hand end site sits on the wrist get a hand half a forearm beyond the wrist;
+    any other bone of zero length is an error."""
+    idx = {n: i for i, n in enumerate(JOINTS)}
+    scale = np.median(np.linalg.norm(canon[:, idx['head']] - canon[:, idx['pelvis']], axis=-1))
+    for side in ('left', 'right'):
+        hand, wrist, elbow = idx[f'{side}_hand'], idx[f'{side}_wrist'], idx[f'{side}_elbow']
+        if np.median(np.linalg.norm(canon[:, hand] - canon[:, wrist], axis=-1)) < 1e-3 * scale:
+            canon[:, hand] = canon[:, wrist] + 0.5 * (canon[:, wrist] - canon[:, elbow])
+    lengths = np.median(np.linalg.norm(canon[:, 1:] - canon[:, list(PARENTS[1:])], axis=-1), axis=0)
+    short = [JOINTS[i + 1] for i in np.where(lengths < 1e-3 * scale)[0]]
+    if short:
+        raise MocapError(f'{path}: the mapping gives zero-length bones ending at {", ".join(short)}')
+    return canon
+
+
 @dataclass
 class CanonicalMotion:
     """Canonical 24-joint positions in metres, world z up, at the clip's rate."""
@@ -216,6 +232,7 @@ def to_canonical(clip: MocapClip, rig_name: str | None = None, unit: float | Non
     rig, funcs = match_rig(clip, rig_name)
     pos = clip.positions[1:] if rig.skip_first_frame and clip.frames > 1 else clip.positions
     canon = np.stack([funcs[j](pos) for j in JOINTS], axis=1)      # (F, 24, 3) file units
+    canon = _repair_degenerate(canon, clip.path)
     up_vec = np.mean(canon[:, JOINTS.index('head')] - 0.5 * (canon[:, JOINTS.index('left_ankle')]
                                                               + canon[:, JOINTS.index('right_ankle')]), axis=0)
     rot = _up_rotation(up_vec)
@@ -254,5 +271,3 @@ def resample(positions: np.ndarray, fps_in: float, fps_out: float = 30.0) -> np.
     w = (src - i0).reshape((-1,) + (1,) * (positions.ndim - 1))
     return (1 - w) * positions[i0] + w * positions[i1]
 
-
-assert len(PARENTS) == len(JOINTS)

@@ -1,0 +1,215 @@
+"""Retargeting of canonical joint positions onto the humanoid (ROS-free).
+
+Per frame, damped least squares on MuJoCo site Jacobians moves the humanoid's
+joint sites onto the target positions: dq = (J^T J + lambda I)^-1 J^T e, applied
+with ``mj_integratePos`` (so the free root stays a unit quaternion), hinge angles
+clipped to their ranges after each iteration, warm-started from the previous
+frame. After the clip is solved, one vertical shift puts the stance foot's sole
+on z = 0 (the median lowest sole point over frames where a foot is still).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .humanoid import Humanoid
+from .rotations import matrix_to_6d
+from .skeleton import JOINTS, PARENTS
+
+FOOT_GEOMS = (('left_ankle_geom', 'left_foot_geom'), ('right_ankle_geom', 'right_foot_geom'))
+
+
+@dataclass(frozen=True)
+class IKConfig:
+    """Settings of :func:`retarget`."""
+
+    damping: float = 1e-3          #: lambda of the damped least squares
+    posture: float = 3e-4          #: weight pulling hinge angles toward the rest pose (m^2 / rad^2)
+    restart_error: float = 0.02    #: re-solve a frame from the rest pose when its mean error exceeds this (m)
+    iterations: int = 12           #: per frame after the first
+    first_iterations: int = 200    #: for the first frame (from the rest pose)
+    tolerance: float = 1e-4        #: stop a frame when the position update is below this (m)
+    contact_height: float = 0.03   #: a foot is in contact when its sole is lower than this (m) ...
+    contact_speed: float = 0.25    #: ... and it moves slower than this horizontally (m/s)
+
+
+@dataclass
+class RetargetResult:
+    """Retargeted motion at the input rate."""
+
+    qpos: np.ndarray              #: (F, nq) humanoid generalized coordinates
+    joints: np.ndarray            #: (F, 24, 3) humanoid joint positions (sites), world, m
+    rotations_6d: np.ndarray      #: (F, 24, 6) joint rotations relative to the parent body (root: world)
+    contacts: np.ndarray          #: (F, 2) bool, left and right foot in contact
+    sole_height: np.ndarray       #: (F, 2) lowest sole point of each foot (m)
+    error: np.ndarray             #: (F, 24) distance humanoid joint to target (m)
+    floor_shift: float            #: vertical shift applied to put the stance foot on z = 0 (m)
+
+
+class Retargeter:
+    """Reusable IK solver for one humanoid (builds the MuJoCo model once)."""
+
+    def __init__(self, humanoid: Humanoid, config: IKConfig = IKConfig()):
+        import mujoco
+        self._mj = mujoco
+        self.humanoid = humanoid
+        self.config = config
+        self.model = humanoid.model()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.site_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f'site_{j}') for j in JOINTS]
+        self.body_ids = {j: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, j) for j in JOINTS}
+        self.foot_geoms = [[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in pair] for pair in FOOT_GEOMS]
+        lim = m.jnt_range[1:]                       # hinges (joint 0 is the free root)
+        self._lo, self._hi = lim[:, 0], lim[:, 1]
+        self._jacp = np.zeros((3, m.nv))
+
+    def _site_positions(self) -> np.ndarray:
+        return self.data.site_xpos[self.site_ids]
+
+    def solve_frame(self, target: np.ndarray, q0: np.ndarray, iterations: int) -> np.ndarray:
+        """IK for one frame of (24, 3) targets from ``q0``; returns qpos.
+
+        Minimises sum |site - target|^2 + posture * |hinges - rest|^2 by damped Gauss-Newton
+        steps; the posture term settles what positions leave free (twist about a straight limb).
+        """
+        mj, m, d = self._mj, self.model, self.data
+        d.qpos[:] = q0
+        cfg = self.config
+        reg = np.full(m.nv, cfg.damping)
+        reg[6:] += cfg.posture
+        reg = np.diag(reg)
+        jac = np.zeros((3 * len(JOINTS), m.nv))
+        pull = np.zeros(m.nv)
+        for _ in range(iterations):
+            mj.mj_kinematics(m, d)
+            mj.mj_comPos(m, d)
+            err = (target - self._site_positions()).ravel()
+            for k, sid in enumerate(self.site_ids):
+                mj.mj_jacSite(m, d, self._jacp, None, sid)
+                jac[3 * k:3 * k + 3] = self._jacp
+            pull[6:] = -cfg.posture * d.qpos[7:]          # rest angles are zero
+            dq = np.linalg.solve(jac.T @ jac + reg, jac.T @ err + pull)
+            mj.mj_integratePos(m, d.qpos, dq, 1.0)
+            d.qpos[7:] = np.clip(d.qpos[7:], self._lo, self._hi)
+            if np.max(np.abs(dq)) < cfg.tolerance:
+                break
+        return d.qpos.copy()
+
+    def frame_error(self, target: np.ndarray, q: np.ndarray) -> float:
+        """Mean distance (m) between the humanoid's joint sites at ``q`` and ``target``."""
+        self.data.qpos[:] = q
+        self._mj.mj_kinematics(self.model, self.data)
+        return float(np.linalg.norm(self._site_positions() - target, axis=1).mean())
+
+    def initial_qpos(self, target: np.ndarray) -> np.ndarray:
+        """Rest pose placed at the target pelvis, turned to face the target's heading."""
+        q = self.humanoid.rest_qpos()
+        q[:3] = target[0]
+        lat = target[JOINTS.index('left_hip')] - target[JOINTS.index('right_hip')]
+        yaw = np.arctan2(lat[1], lat[0]) - np.pi / 2
+        q[3:7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+        return q
+
+    def retarget(self, targets: np.ndarray, fps: float) -> RetargetResult:
+        """Retarget (F, 24, 3) target positions (m, z up) sampled at ``fps``."""
+        targets = np.asarray(targets, dtype=np.float64)
+        n = targets.shape[0]
+        nq = self.model.nq
+        qpos = np.empty((n, nq))
+        q = self.initial_qpos(targets[0])
+        cfg = self.config
+        self.restarts = 0
+        for f in range(n):
+            iters = cfg.first_iterations if f == 0 else cfg.iterations
+            q = self.solve_frame(targets[f], q, iters)
+            if f and self.frame_error(targets[f], q) > cfg.restart_error:
+                fresh = self.solve_frame(targets[f], self.initial_qpos(targets[f]), cfg.first_iterations)
+                if self.frame_error(targets[f], fresh) < self.frame_error(targets[f], q):
+                    q = fresh
+                    self.restarts += 1
+            qpos[f] = q
+        joints, rot6, soles = self._evaluate(qpos)
+        shift = _floor_shift(soles, fps, self.config)
+        qpos[:, 2] -= shift
+        joints[..., 2] -= shift
+        soles -= shift
+        contacts = _contact_labels(soles, joints, fps, self.config)
+        error = np.linalg.norm(joints - (targets - np.array([0.0, 0.0, shift])), axis=-1)
+        return RetargetResult(qpos, joints, rot6, contacts, soles, error, float(shift))
+
+    def _evaluate(self, qpos: np.ndarray):
+        mj, m, d = self._mj, self.model, self.data
+        n = qpos.shape[0]
+        joints = np.empty((n, len(JOINTS), 3))
+        rot6 = np.empty((n, len(JOINTS), 6))
+        soles = np.empty((n, 2))
+        for f in range(n):
+            d.qpos[:] = qpos[f]
+            mj.mj_kinematics(m, d)
+            joints[f] = self._site_positions()
+            rot6[f] = local_rotations_6d(self, d)
+            for side, geoms in enumerate(self.foot_geoms):
+                soles[f, side] = min(_lowest_point(m, d, g) for g in geoms)
+        return joints, rot6, soles
+
+    def kinematics(self, qpos: np.ndarray) -> np.ndarray:
+        """(F, 24, 3) joint site positions for (F, nq) qpos."""
+        return self._evaluate(np.atleast_2d(qpos))[0]
+
+
+def local_rotations_6d(solver: Retargeter, data) -> np.ndarray:
+    """(24, 6) rotation of each canonical joint's body relative to its parent (the root's is
+    world); the hands, which are sites, get the identity."""
+    out = np.empty((len(JOINTS), 6))
+    xmat = data.xmat.reshape(-1, 3, 3)
+    for i, j in enumerate(JOINTS):
+        if j.endswith('_hand'):
+            out[i] = [1, 0, 0, 0, 1, 0]
+            continue
+        r = xmat[solver.body_ids[j]]
+        if PARENTS[i] >= 0:
+            r = xmat[solver.body_ids[JOINTS[PARENTS[i]]]].T @ r
+        out[i] = matrix_to_6d(r)
+    return out
+
+
+def _lowest_point(m, d, geom: int) -> float:
+    """Lowest z of a box geom."""
+    rot = d.geom_xmat[geom].reshape(3, 3)
+    return float(d.geom_xpos[geom][2] - np.abs(rot[2]) @ m.geom_size[geom])
+
+
+def _horizontal_speed(points: np.ndarray, fps: float) -> np.ndarray:
+    v = np.gradient(points[..., :2], axis=0) * fps if len(points) > 1 else np.zeros_like(points[..., :2])
+    return np.linalg.norm(v, axis=-1)
+
+
+def _floor_shift(soles: np.ndarray, fps: float, cfg: IKConfig) -> float:
+    """Floor height under the humanoid: the median of the lower sole over frames where that
+    foot is still vertically (stance)."""
+    lower = np.argmin(soles, axis=1)
+    lowest = soles[np.arange(len(soles)), lower]
+    if len(soles) < 2:
+        return float(lowest[0])
+    vz = np.abs(np.gradient(soles, axis=0) * fps)[np.arange(len(soles)), lower]
+    still = vz < cfg.contact_speed
+    return float(np.median(lowest[still] if still.any() else lowest))
+
+
+def _contact_labels(soles: np.ndarray, joints: np.ndarray, fps: float, cfg: IKConfig) -> np.ndarray:
+    """(F, 2) foot contact from sole height and horizontal speed of the ankle and toe joints."""
+    out = np.zeros(soles.shape, dtype=bool)
+    for side, (ankle, toe) in enumerate((('left_ankle', 'left_foot'), ('right_ankle', 'right_foot'))):
+        speed = np.minimum(_horizontal_speed(joints[:, JOINTS.index(ankle)], fps),
+                           _horizontal_speed(joints[:, JOINTS.index(toe)], fps))
+        out[:, side] = (soles[:, side] < cfg.contact_height) & (speed < cfg.contact_speed)
+    return out
+
+
+def root_trajectory(qpos: np.ndarray) -> np.ndarray:
+    """(F, 7) root position and unit quaternion (w, x, y, z) from qpos."""
+    return np.asarray(qpos)[:, :7].copy()
+
