@@ -4,6 +4,9 @@
     physguide bag play <bag> [--rate R] [--loop] [--start-offset S]
     physguide bag record -o <bag> [--storage mcap|sqlite3] <topics...>
     physguide bag info <bag>
+    physguide data build --mocap <dir> --out <dir> [--json report.json]
+    physguide data synth --clip <id> --out <bag>
+    physguide data show <clip>
     physguide bench dds [--json out.json]
     physguide demo [--out DIR]
 
@@ -15,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import yaml
 
@@ -106,6 +110,62 @@ def cmd_demo(args) -> int:
     return run_demo(out_dir=args.out, processes=args.processes, frames=args.frames)
 
 
+# --- data ------------------------------------------------------------------------
+
+def _default_mocap() -> str | None:
+    from .paths import default_data_dir
+    d = default_data_dir()
+    return str(d / 'mocap') if d is not None and (d / 'mocap').is_dir() else None
+
+
+def cmd_data_build(args) -> int:
+    import json
+
+    from physguide_physics.dataset import build, format_report
+    from physguide_physics.mocap.clip import MocapError
+    mocap = args.mocap or _default_mocap()
+    if not mocap:
+        return _err('physguide data build', 'give --mocap <dir of BVH / ASF-AMC files> (no ../shared/data/mocap '
+                    'or $PHYSGUIDE_DATA/mocap here)', 2)
+    try:
+        report = build(mocap, args.out, progress=not args.no_progress, only=args.only)
+    except MocapError as err:
+        return _err('physguide data build', str(err))
+    print(format_report(report))
+    if args.json:
+        with open(args.json, 'w') as f:
+            json.dump(report, f, indent=1)
+        print(f'report: {args.json}')
+    print(f'data set: {args.out} (index.json, clips/, bodies/)')
+    return 1 if report['failed'] and not report['clips'] else 0
+
+
+def cmd_data_synth(args) -> int:
+    from .bagio import BagError
+    from .datatools import DataToolError, resolve_clip, write_synth_bag
+    try:
+        summary = write_synth_bag(resolve_clip(args.clip, args.data), args.data, args.out, seed=args.seed,
+                                  storage=args.storage)
+    except (DataToolError, BagError) as err:
+        return _err('physguide data synth', str(err))
+    print(f'wrote {args.out}: {summary["frames"]} frames ({summary["dropped"]} dropped detections), '
+          f'camera at {summary["camera"]["position"]} m, fx {summary["camera"]["fx"]} px, seed {summary["seed"]}')
+    return 0
+
+
+def cmd_data_show(args) -> int:
+    from .datatools import DataToolError, resolve_clip, show_clip
+    try:
+        path = resolve_clip(args.clip, args.data)
+        out = args.out or str(Path(args.data) / 'show' / path.stem)
+        files = show_clip(path, out, frames=args.frames, video=not args.no_video)
+    except DataToolError as err:
+        return _err('physguide data show', str(err))
+    for f in files:
+        print(f)
+    return 0
+
+
 # --- bench -----------------------------------------------------------------------
 
 def cmd_bench_dds(args) -> int:
@@ -187,6 +247,41 @@ def build_parser() -> argparse.ArgumentParser:
     dds.add_argument('--rate', type=float, default=30.0, help='publish rate in Hz (default 30)')
     dds.add_argument('--json', help='also write the figures to this JSON file')
     dds.set_defaults(func=cmd_bench_dds)
+
+    da = sub.add_parser('data', help='motion capture data: build the data set, synthetic bags, pictures',
+                        description='Build the retargeted data set from BVH / ASF-AMC files, write synthetic '
+                                    'observation bags, and draw clips.')
+    dsub = da.add_subparsers(dest='data_command', metavar='<data command>')
+    dsub.required = True
+    db = dsub.add_parser('build', help='retarget a directory of BVH / ASF-AMC files onto the humanoid',
+                         description='Read every BVH and AMC file under --mocap, map it onto the canonical '
+                                     'skeleton, resample to 30 fps, fit a body per subject, retarget, and write '
+                                     'clips/, bodies/ and index.json under --out. Unchanged inputs are cached.')
+    db.add_argument('--mocap', help='directory of motion capture (default: ../shared/data/mocap when present)')
+    db.add_argument('--out', default='build/data', help='output directory (default build/data)')
+    db.add_argument('--json', help='also write the report (per clip: frames, duration, errors) here')
+    db.add_argument('--only', nargs='+', help='only clips whose id contains one of these strings')
+    db.add_argument('--no-progress', action='store_true', help='no progress bars')
+    db.set_defaults(func=cmd_data_build)
+    ds = dsub.add_parser('synth', help='synthetic keypoint bag of a built clip',
+                         description='Project the clip\'s humanoid through a random camera (seeded), apply the '
+                                     'detector-error model and write keypoints, camera_info and ground truth '
+                                     '(ground_truth/motion, ground_truth/joint_states, ground_truth/camera_pose).')
+    ds.add_argument('--clip', required=True, help='clip id (or a unique part of it, or its .npz)')
+    ds.add_argument('--data', default='build/data', help='built data set (default build/data)')
+    ds.add_argument('--out', '-o', required=True, help='bag directory to create')
+    ds.add_argument('--seed', type=int, default=0, help='seed of camera and detector errors (default 0)')
+    ds.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    ds.set_defaults(func=cmd_data_synth)
+    dw = dsub.add_parser('show', help='draw a clip: mocap and humanoid side by side, foot contacts',
+                         description='Write <out>.png (image strip: mocap skeleton and retargeted humanoid), '
+                                     '<out>.mp4 (the whole clip) and <out>_feet.png (foot heights, contacts).')
+    dw.add_argument('clip', help='clip id (or a unique part of it, or its .npz)')
+    dw.add_argument('--data', default='build/data', help='built data set (default build/data)')
+    dw.add_argument('--out', help='output path without extension (default <data>/show/<clip>)')
+    dw.add_argument('--frames', type=int, default=6, help='frames in the image strip (default 6)')
+    dw.add_argument('--no-video', action='store_true', help='skip the mp4')
+    dw.set_defaults(func=cmd_data_show)
 
     d = sub.add_parser('demo', help='run the main job on the embedded sample input',
                        description='Build (or reuse) the sample keypoint bag, play it through the node '

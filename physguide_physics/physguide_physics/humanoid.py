@@ -177,16 +177,41 @@ class BodyDims:
                     pos[:, idx[other]] - pos[:, PARENTS[idx[other]]], axis=-1))))
             t = np.asarray(_scaled(j, height))
             offsets[j] = t / max(np.linalg.norm(t), 1e-9) * length
-        # branching offsets in the parent's frame
-        for parent, lat_l, lat_r, up_child, kids in (
-                ('pelvis', 'left_hip', 'right_hip', 'spine1', ('left_hip', 'right_hip', 'spine1')),
-                ('spine3', 'left_collar', 'right_collar', 'neck', ('left_collar', 'right_collar', 'neck'))):
-            frame = _frames(pos[:, idx[parent]], pos[:, idx[lat_l]], pos[:, idx[lat_r]], pos[:, idx[up_child]])
-            local = {k: np.median(np.einsum('fij,fj->fi', frame, pos[:, idx[k]] - pos[:, idx[parent]]), axis=0)
-                     for k in kids}
-            left = 0.5 * (local[kids[0]] + _mirror_vec(local[kids[1]]))
-            offsets[kids[0]], offsets[kids[1]] = left, _mirror_vec(left)
-            offsets[kids[2]] = np.array([local[kids[2]][0], 0.0, local[kids[2]][2]])
+        # The torso takes the data's average posture as its rest pose, so that joint angles are
+        # about zero on average and the biomechanical ranges apply around the subject's neutral:
+        # spine segments in the pelvis frame; neck, collars and head in the upper-trunk frame,
+        # turned by the average rotation between the two frames; the foot in the shank frame.
+        def local(frame, joint, parent):
+            return np.einsum('fij,fj->fi', frame, pos[:, idx[joint]] - pos[:, idx[parent]])
+
+        def along(vec, joint, sagittal=True):
+            v = np.array([vec[0], 0.0, vec[2]]) if sagittal else np.asarray(vec, float)
+            return v / max(np.linalg.norm(v), 1e-9) * np.linalg.norm(offsets[joint])
+
+        f_pelvis = _frames(pos[:, 0], pos[:, idx['left_hip']], pos[:, idx['right_hip']], pos[:, idx['spine1']])
+        f_upper = _frames(pos[:, idx['spine3']], pos[:, idx['left_collar']], pos[:, idx['right_collar']],
+                          pos[:, idx['neck']])
+        hips = {k: np.median(local(f_pelvis, k, 'pelvis'), axis=0) for k in ('left_hip', 'right_hip', 'spine1')}
+        left = 0.5 * (hips['left_hip'] + _mirror_vec(hips['right_hip']))
+        offsets['left_hip'], offsets['right_hip'] = left, _mirror_vec(left)
+        offsets['spine1'] = along(hips['spine1'], 'spine1')
+        for j, parent in (('spine2', 'spine1'), ('spine3', 'spine2')):
+            offsets[j] = along(np.median(local(f_pelvis, j, parent), axis=0), j)
+        turn = _mean_rotation(np.einsum('fij,fkj->fik', f_pelvis, f_upper))     # upper frame -> pelvis frame
+        upper = {k: turn @ np.median(local(f_upper, k, p), axis=0)
+                 for k, p in (('left_collar', 'spine3'), ('right_collar', 'spine3'), ('neck', 'spine3'),
+                              ('head', 'neck'))}
+        left = 0.5 * (upper['left_collar'] + _mirror_vec(upper['right_collar']))
+        offsets['left_collar'], offsets['right_collar'] = left, _mirror_vec(left)
+        offsets['neck'] = along(upper['neck'], 'neck')
+        offsets['head'] = along(upper['head'], 'head')
+        for side in ('left', 'right'):
+            shank = _frames(pos[:, idx[f'{side}_ankle']], pos[:, idx['left_hip']], pos[:, idx['right_hip']],
+                            pos[:, idx[f'{side}_knee']])
+            foot = np.median(local(shank, f'{side}_foot', f'{side}_ankle'), axis=0)
+            offsets[f'{side}_foot'] = along(foot, f'{side}_foot') if foot[0] > 0 else offsets[f'{side}_foot']
+        foot = 0.5 * (offsets['left_foot'] + _mirror_vec(offsets['right_foot']))
+        offsets['left_foot'], offsets['right_foot'] = foot, _mirror_vec(foot)
         if any(np.linalg.norm(offsets[j]) < 1e-3 for j in JOINTS[1:]):
             short = [j for j in JOINTS[1:] if np.linalg.norm(offsets[j]) < 1e-3]
             raise HumanoidError(f'bones of zero length: {", ".join(short)}')
@@ -219,6 +244,16 @@ def _frames(origin, lat_l, lat_r, up_child) -> np.ndarray:
     x /= np.linalg.norm(x, axis=-1, keepdims=True)
     z = np.cross(x, y)
     return np.stack([x, y, z], axis=1)
+
+
+def _mean_rotation(rots: np.ndarray) -> np.ndarray:
+    """The rotation nearest to the mean of (F, 3, 3) rotations (projection by SVD)."""
+    u, _, vt = np.linalg.svd(np.mean(rots, axis=0))
+    r = u @ vt
+    if np.linalg.det(r) < 0:
+        u[:, -1] *= -1
+        r = u @ vt
+    return r
 
 
 def _main_child(joint: str) -> str | None:

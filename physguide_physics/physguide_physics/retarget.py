@@ -91,7 +91,16 @@ class Retargeter:
                 mj.mj_jacSite(m, d, self._jacp, None, sid)
                 jac[3 * k:3 * k + 3] = self._jacp
             pull[6:] = -cfg.posture * d.qpos[7:]          # rest angles are zero
-            dq = np.linalg.solve(jac.T @ jac + reg, jac.T @ err + pull)
+            jtj, rhs = jac.T @ jac + reg, jac.T @ err + pull
+            dq = np.linalg.solve(jtj, rhs)
+            # active set: hinges at a limit that the step pushes further out are held, and the
+            # step is solved again for the others (plain clipping stalls against limits)
+            hinge = d.qpos[7:]
+            held = ((hinge <= self._lo + 1e-9) & (dq[6:] < 0)) | ((hinge >= self._hi - 1e-9) & (dq[6:] > 0))
+            if held.any():
+                free = np.concatenate([np.ones(6, bool), ~held])
+                dq = np.zeros(m.nv)
+                dq[free] = np.linalg.solve(jtj[np.ix_(free, free)], rhs[free])
             mj.mj_integratePos(m, d.qpos, dq, 1.0)
             d.qpos[7:] = np.clip(d.qpos[7:], self._lo, self._hi)
             if np.max(np.abs(dq)) < cfg.tolerance:

@@ -1,0 +1,214 @@
+"""Synthetic 2D observations of 3D motion: cameras, projection and a detector-error model (ROS-free).
+
+Used by training, benchmarks and the demo. Everything is seeded: the same seed, clip and
+configuration give the same observations.
+
+Camera: a pinhole camera in the ROS optical convention (x right, y down, z forward),
+placed at a random azimuth around the person, 2 to 8 m away horizontally, 0.5 to 2 m above
+the floor, aimed at the person's pelvis with extra pitch and roll, with a horizontal field
+of view of 45 to 75 degrees.
+
+Detector errors (:class:`DetectorErrorModel`), per keypoint k with COCO's per-keypoint
+spread sigma_k (Ruggero Ronchi & Perona 2017, the OKS constants) and the person's box
+size s = sqrt(box width * box height):
+
+* Gaussian noise of standard deviation ``noise * sigma_k * s``;
+* confidence that falls with the error: c = clip(1 - e / (4 noise sigma_k s) + N(0, 0.05));
+* self-occlusion: a keypoint behind the torso (farther than the torso centre by more than
+  ``self_occlusion_depth`` and inside the torso's image box), or the far ear, gets three
+  times the noise and confidence U(0.05, 0.35);
+* occluders: with probability ``occluder_rate`` per frame a box of 30 to 60 % of the person's
+  box appears for 5 to 20 frames; keypoints inside it get confidence U(0, 0.2) and five
+  times the noise;
+* left/right swaps of one limb pair with probability ``swap_rate`` per frame;
+* outliers: with probability ``outlier_rate`` a keypoint lands anywhere in the box (its
+  confidence stays as if it were right);
+* dropped frames: with probability ``drop_rate`` the detector returns nothing;
+* keypoints outside the image get confidence 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: COCO keypoint spreads (OKS sigmas), COCO-17 order.
+COCO_SIGMAS = np.array([0.026, 0.025, 0.025, 0.035, 0.035, 0.079, 0.079, 0.072, 0.072,
+                        0.062, 0.062, 0.107, 0.107, 0.087, 0.087, 0.089, 0.089])
+#: COCO-17 left/right pairs that a detector swaps.
+SWAP_PAIRS = ((1, 2), (3, 4), (5, 6), (7, 8), (9, 10), (11, 12), (13, 14), (15, 16))
+TORSO = (5, 6, 11, 12)
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A pinhole camera: intrinsics and its pose in the world (z up, floor at 0)."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    rotation: np.ndarray      #: (3, 3) world -> camera optical frame
+    position: np.ndarray      #: (3,) camera centre in the world
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+
+    @property
+    def translation(self) -> np.ndarray:
+        """t of x_cam = R x_world + t."""
+        return -self.rotation @ self.position
+
+    def to_camera(self, points: np.ndarray) -> np.ndarray:
+        """(..., 3) world -> (..., 3) optical frame."""
+        return np.asarray(points) @ self.rotation.T + self.translation
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(..., 3) world points -> (..., 2) pixels and (...) depth (z in the optical frame)."""
+        pc = self.to_camera(points)
+        z = pc[..., 2]
+        safe = np.where(np.abs(z) < 1e-9, 1e-9, z)
+        uv = np.stack([self.fx * pc[..., 0] / safe + self.cx, self.fy * pc[..., 1] / safe + self.cy], -1)
+        return uv, z
+
+    def camera_info(self) -> dict:
+        """Fields of sensor_msgs/CameraInfo (plumb_bob, no distortion)."""
+        k = self.K
+        p = np.hstack([k, np.zeros((3, 1))])
+        return {'width': self.width, 'height': self.height, 'distortion_model': 'plumb_bob',
+                'd': np.zeros(5), 'k': k.ravel(), 'r': np.eye(3).ravel(), 'p': p.ravel()}
+
+
+def look_at(position: np.ndarray, target: np.ndarray, roll: float = 0.0) -> np.ndarray:
+    """World -> optical rotation of a camera at ``position`` looking at ``target`` (z up world)."""
+    fwd = np.asarray(target, float) - np.asarray(position, float)
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    if np.linalg.norm(right) < 1e-6:
+        right = np.array([1.0, 0.0, 0.0])
+    right /= np.linalg.norm(right)
+    down = np.cross(fwd, right)
+    rot = np.stack([right, down, fwd])                 # rows: camera x, y, z in world
+    c, s = np.cos(roll), np.sin(roll)
+    roll_m = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    return roll_m @ rot
+
+
+@dataclass(frozen=True)
+class CameraSampler:
+    """Ranges of :func:`sample_camera`."""
+
+    width: int = 640
+    height: int = 480
+    fov_deg: tuple = (45.0, 75.0)        #: horizontal field of view
+    distance: tuple = (2.0, 8.0)         #: horizontal distance to the person (m)
+    camera_height: tuple = (0.5, 2.0)    #: above the floor (m)
+    pitch_deg: tuple = (-5.0, 5.0)       #: extra pitch on top of aiming at the pelvis
+    roll_deg: tuple = (-5.0, 5.0)
+
+    def sample(self, rng: np.random.Generator, pelvis: np.ndarray, heading: float | None = None) -> Camera:
+        """A camera looking at a person whose pelvis is at ``pelvis``; ``heading`` fixes the azimuth."""
+        fov = np.deg2rad(rng.uniform(*self.fov_deg))
+        f = 0.5 * self.width / np.tan(0.5 * fov)
+        az = rng.uniform(0, 2 * np.pi) if heading is None else heading
+        dist = rng.uniform(*self.distance)
+        h = rng.uniform(*self.camera_height)
+        pos = np.array([pelvis[0] + dist * np.cos(az), pelvis[1] + dist * np.sin(az), h])
+        target = np.array([pelvis[0], pelvis[1], pelvis[2]])
+        pitch = np.deg2rad(rng.uniform(*self.pitch_deg))
+        target[2] += np.tan(pitch) * dist
+        rot = look_at(pos, target, np.deg2rad(rng.uniform(*self.roll_deg)))
+        return Camera(self.width, self.height, f, f, self.width / 2.0, self.height / 2.0, rot, pos)
+
+
+def camera_from_info(k: np.ndarray, width: int, height: int, rotation: np.ndarray,
+                     position: np.ndarray) -> Camera:
+    """Camera from a CameraInfo K matrix (3x3 or 9 values) and a pose."""
+    k = np.asarray(k, dtype=np.float64).reshape(3, 3)
+    return Camera(int(width), int(height), k[0, 0], k[1, 1], k[0, 2], k[1, 2],
+                  np.asarray(rotation, float), np.asarray(position, float))
+
+
+@dataclass(frozen=True)
+class DetectorErrorModel:
+    """Parameters of the detector-error model (see the module docstring)."""
+
+    noise: float = 0.5                   #: Gaussian noise scale, times sigma_k times the box size
+    outlier_rate: float = 0.01           #: per keypoint
+    swap_rate: float = 0.01              #: per frame
+    occluder_rate: float = 0.02          #: per frame, chance an occluder appears
+    drop_rate: float = 0.01              #: per frame, detector returns nothing
+    self_occlusion_depth: float = 0.12   #: metres behind the torso centre
+
+
+@dataclass
+class Observations:
+    """Synthetic detections of a clip."""
+
+    keypoints: np.ndarray     #: (F, 17, 3) x, y, confidence; NaN rows for dropped frames
+    dropped: np.ndarray       #: (F,) bool, no detection this frame
+    truth_2d: np.ndarray      #: (F, 17, 2) exact projections
+    camera: Camera
+
+
+def observe(sites: np.ndarray, camera: Camera, rng: np.random.Generator,
+            model: DetectorErrorModel = DetectorErrorModel()) -> Observations:
+    """Detections of (F, 17, 3) COCO-17 world positions through ``camera``."""
+    sites = np.asarray(sites, dtype=np.float64)
+    n = sites.shape[0]
+    uv, depth = camera.project(sites)
+    out = np.zeros((n, 17, 3))
+    dropped = rng.random(n) < model.drop_rate
+    occluder = None      # (frames left, box x0 y0 x1 y1 relative to the person's box)
+    for f in range(n):
+        p = uv[f].copy()
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        size = float(np.sqrt(max(hi[0] - lo[0], 1.0) * max(hi[1] - lo[1], 1.0)))
+        sigma = model.noise * COCO_SIGMAS * size
+        scale = np.ones(17)
+        conf_cap = np.ones(17)
+        # self-occlusion: behind the torso and inside its image box; the far ear
+        torso_depth = depth[f, list(TORSO)].mean()
+        tlo, thi = p[list(TORSO)].min(axis=0), p[list(TORSO)].max(axis=0)
+        behind = (depth[f] > torso_depth + model.self_occlusion_depth) & np.all((p >= tlo) & (p <= thi), axis=1)
+        behind[list(TORSO)] = False
+        far_ear = 3 if depth[f, 3] > depth[f, 4] else 4
+        if abs(depth[f, 3] - depth[f, 4]) > 0.05:
+            behind[far_ear] = True
+        scale[behind] = 3.0
+        conf_cap[behind] = rng.uniform(0.05, 0.35, behind.sum())
+        # occluders
+        if occluder is None and rng.random() < model.occluder_rate:
+            w, h = rng.uniform(0.3, 0.6, 2)
+            x0, y0 = rng.uniform(0, 1 - w), rng.uniform(0, 1 - h)
+            occluder = [int(rng.integers(5, 21)), (x0, y0, x0 + w, y0 + h)]
+        if occluder is not None:
+            x0, y0, x1, y1 = occluder[1]
+            rel = (p - lo) / np.maximum(hi - lo, 1.0)
+            inside = (rel[:, 0] >= x0) & (rel[:, 0] <= x1) & (rel[:, 1] >= y0) & (rel[:, 1] <= y1)
+            scale[inside] = 5.0
+            conf_cap[inside] = rng.uniform(0.0, 0.2, inside.sum())
+            occluder[0] -= 1
+            if occluder[0] <= 0:
+                occluder = None
+        noise = rng.normal(0.0, 1.0, (17, 2)) * (sigma * scale)[:, None]
+        det = p + noise
+        err = np.linalg.norm(noise, axis=1)
+        conf = np.clip(1.0 - err / (4.0 * np.maximum(sigma, 1e-6)) + rng.normal(0, 0.05, 17), 0.05, 1.0)
+        conf = np.minimum(conf, conf_cap)
+        outliers = rng.random(17) < model.outlier_rate
+        det[outliers] = lo + rng.random((outliers.sum(), 2)) * (hi - lo)
+        if rng.random() < model.swap_rate:
+            a, b = SWAP_PAIRS[int(rng.integers(len(SWAP_PAIRS)))]
+            det[[a, b]] = det[[b, a]]
+        outside = ((det[:, 0] < 0) | (det[:, 0] >= camera.width) | (det[:, 1] < 0)
+                   | (det[:, 1] >= camera.height) | (depth[f] <= 0.1))
+        conf[outside] = 0.0
+        out[f, :, :2] = det
+        out[f, :, 2] = conf
+    out[dropped] = np.nan
+    return Observations(out, dropped, uv, camera)
