@@ -4,16 +4,16 @@ For every BVH file and every AMC file (with the ASF in its folder) under ``--moc
 
 1. read it and map it onto the canonical skeleton (metres, z up; :mod:`.mocap.rigs`);
 2. resample to 30 fps;
-3. fit one body per subject and source folder (bone lengths over all of that subject's clips
-   there: the same CMU subject converted by different tools has different proportions) and
-   generate its humanoid (:mod:`.humanoid`);
+3. fit one body per subject, source folder and skeleton (bone lengths over all of that
+   subject's clips there that share a skeleton: the same CMU subject converted by different
+   tools has different proportions) and generate its humanoid (:mod:`.humanoid`);
 4. retarget every clip onto its subject's humanoid (:mod:`.retarget`).
 
 Outputs under ``--out``: ``clips/<clip id>.npz`` (qpos, joints, rotations_6d, root,
 contacts, targets, fps, subject, split), ``bodies/<body id>.json|.xml|.urdf`` and
 ``index.json`` (clips, splits, bodies); with ``--json`` a report of frames, duration and
 retargeting error per clip. A cache under ``<out>/cache`` keyed by the input files' hashes
-and the code version makes a second run skip unchanged clips.
+and the hash of this package's code makes a second run skip unchanged clips.
 
 Subjects and splits (by subject, stable): a file named ``<number>_<number>...`` is CMU
 subject ``cmu<number>``; any other file's subject is its folder relative to ``--mocap``.
@@ -107,12 +107,29 @@ def discover(mocap_dir: str | Path) -> list[Source]:
     return out
 
 
-def _hash_files(*paths) -> str:
+def _code_hash() -> str:
+    """Hash of the code that produces the outputs, so that the cache never serves stale results."""
+    here = Path(__file__).resolve().parent
     h = hashlib.sha256(CODE_VERSION.encode())
+    for src in sorted([*here.glob('*.py'), *(here / 'mocap').glob('*.py')]):
+        h.update(src.read_bytes())
+    return h.hexdigest()
+
+
+def _hash_files(*paths) -> str:
+    h = hashlib.sha256(_code_hash().encode())
     for p in paths:
         if p is not None:
             h.update(Path(p).read_bytes())
     return h.hexdigest()[:20]
+
+
+def _body_key(src: Source, positions: np.ndarray) -> str:
+    """Subject and folder plus a short hash of the clip's bone lengths (cm)."""
+    from .skeleton import PARENTS
+    lengths = np.median(np.linalg.norm(positions[:, 1:] - positions[:, list(PARENTS[1:])], axis=-1), axis=0)
+    digest = hashlib.sha256(np.round(lengths * 100).astype(np.int64).tobytes()).hexdigest()[:6]
+    return f'{src.body_id}:{digest}'
 
 
 def load_canonical(src: Source):
@@ -156,11 +173,12 @@ def build(mocap_dir: str | Path, out_dir: str | Path, progress: bool = True,
         except (MocapError, ValueError) as err:
             report['failed'].append({'clip': src.clip_id, 'path': str(src.path), 'error': str(err)})
 
-    # 2. one body per subject and folder
+    # 2. one body per subject, folder and skeleton (bone lengths to the centimetre: files of one
+    #    subject can come with different skeletons, e.g. one take converted by two tools)
     groups: dict[str, list] = {}
     for item in canon.values():
-        groups.setdefault(item[0].body_id, []).append(item)
-    bodies = {}
+        groups.setdefault(_body_key(item[0], item[1]), []).append(item)
+    bodies, body_of = {}, {}
     for body_id, items in groups.items():
         height = float(np.median([it[2]['height_m'] for it in items]))
         dims = BodyDims.fit(np.concatenate([it[1] for it in items]), height)
@@ -171,6 +189,8 @@ def build(mocap_dir: str | Path, out_dir: str | Path, progress: bool = True,
         (out / 'bodies' / f'{safe}.json').write_text(json.dumps(
             {'height': dims.height, 'mass': dims.mass,
              'offsets': {k: np.asarray(v).tolist() for k, v in dims.offsets.items()}}, indent=1))
+        for it in items:
+            body_of[it[0].clip_id] = body_id
         bodies[body_id] = (hum, safe, hashlib.sha256(hum.mjcf.encode()).hexdigest()[:12])
         report['bodies'][safe] = {'subject': items[0][0].subject, 'height_m': round(dims.height, 3),
                                   'mass_kg': round(dims.mass, 1), 'clips': len(items)}
@@ -181,20 +201,20 @@ def build(mocap_dir: str | Path, out_dir: str | Path, progress: bool = True,
     bar = tqdm(todo, desc='retarget', unit='clip', disable=not progress)
     for src, pos, info, key in bar:
         bar.set_postfix_str(src.clip_id[-40:])
-        hum, safe, body_hash = bodies[src.body_id]
+        hum, safe, body_hash = bodies[body_of[src.clip_id]]
         path = out / 'clips' / f'{src.clip_id}.npz'
         cache = out / 'cache' / f'ik_{key}_{body_hash}.json'
         split = split_of(src.subject)
         if cache.exists() and path.exists():
             entry = json.loads(cache.read_text())
         else:
-            solver = solvers.get(src.body_id) or solvers.setdefault(src.body_id, Retargeter(hum, ik))
+            solver = solvers.get(safe) or solvers.setdefault(safe, Retargeter(hum, ik))
             res = solver.retarget(pos, FPS)
             np.savez_compressed(
                 path, qpos=res.qpos.astype(np.float32), joints=res.joints.astype(np.float32),
                 rotations_6d=res.rotations_6d.astype(np.float32), root=res.qpos[:, :7].astype(np.float32),
                 contacts=res.contacts, sole_height=res.sole_height.astype(np.float32),
-                targets=(pos - np.array([0, 0, res.floor_shift])).astype(np.float32),
+                targets=res.targets.astype(np.float32),
                 fps=FPS, subject=src.subject, split=split, body=safe, source=str(src.path),
                 qpos_names=np.array(hum.qpos_names()))
             err = res.error * 1000.0
@@ -204,7 +224,8 @@ def build(mocap_dir: str | Path, out_dir: str | Path, progress: bool = True,
                      'duration_s': round((len(pos) - 1) / FPS, 2),
                      'error_mean_mm': round(float(err.mean()), 2), 'error_max_mm': round(float(err.max()), 1),
                      'contact_ratio': [round(float(x), 3) for x in res.contacts.mean(axis=0)],
-                     'floor_shift_m': round(res.floor_shift, 4)}
+                     'floor_shift_m': round(res.floor_shift, 4),
+                     'floor_slope': [round(res.floor_plane[1], 4), round(res.floor_plane[2], 4)]}
             cache.write_text(json.dumps(entry))
         report['clips'].append(entry)
     report['splits'] = {s: sorted({c['subject'] for c in report['clips'] if c['split'] == s})

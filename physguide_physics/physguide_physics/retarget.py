@@ -5,7 +5,10 @@ joint sites onto the target positions: dq = (J^T J + lambda I)^-1 J^T e, applied
 with ``mj_integratePos`` (so the free root stays a unit quaternion), hinge angles
 clipped to their ranges after each iteration, warm-started from the previous
 frame. After the clip is solved, one vertical shift puts the stance foot's sole
-on z = 0 (the median lowest sole point over frames where a foot is still).
+on z = 0 (the median lowest sole point over frames where a foot is still). Before that,
+a tilted capture floor (common: the feet in stance rise or sink by centimetres across the
+capture volume) is levelled by fitting a plane to the stance feet of the targets and
+shearing the targets onto z = 0 (slope at most ``max_floor_slope``).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ class IKConfig:
     tolerance: float = 1e-4        #: stop a frame when the position update is below this (m)
     contact_height: float = 0.03   #: a foot is in contact when its sole is lower than this (m) ...
     contact_speed: float = 0.25    #: ... and it moves slower than this horizontally (m/s)
+    max_floor_slope: float = 0.05  #: steepest capture-floor tilt corrected (rise per metre)
 
 
 @dataclass
@@ -46,6 +50,8 @@ class RetargetResult:
     sole_height: np.ndarray       #: (F, 2) lowest sole point of each foot (m)
     error: np.ndarray             #: (F, 24) distance humanoid joint to target (m)
     floor_shift: float            #: vertical shift applied to put the stance foot on z = 0 (m)
+    floor_plane: tuple = (0.0, 0.0, 0.0)   #: levelled capture floor z = a + b x + c y of the targets
+    targets: np.ndarray | None = None      #: (F, 24, 3) the targets after levelling and the shift
 
 
 class Retargeter:
@@ -124,7 +130,7 @@ class Retargeter:
 
     def retarget(self, targets: np.ndarray, fps: float) -> RetargetResult:
         """Retarget (F, 24, 3) target positions (m, z up) sampled at ``fps``."""
-        targets = np.asarray(targets, dtype=np.float64)
+        targets, plane = level_floor(np.asarray(targets, dtype=np.float64), fps, self.config)
         n = targets.shape[0]
         nq = self.model.nq
         qpos = np.empty((n, nq))
@@ -146,8 +152,9 @@ class Retargeter:
         joints[..., 2] -= shift
         soles -= shift
         contacts = _contact_labels(soles, joints, fps, self.config)
-        error = np.linalg.norm(joints - (targets - np.array([0.0, 0.0, shift])), axis=-1)
-        return RetargetResult(qpos, joints, rot6, contacts, soles, error, float(shift))
+        targets = targets - np.array([0.0, 0.0, shift])
+        error = np.linalg.norm(joints - targets, axis=-1)
+        return RetargetResult(qpos, joints, rot6, contacts, soles, error, float(shift), plane, targets)
 
     def _evaluate(self, qpos: np.ndarray):
         mj, m, d = self._mj, self.model, self.data
@@ -194,6 +201,38 @@ def _lowest_point(m, d, geom: int) -> float:
 def _horizontal_speed(points: np.ndarray, fps: float) -> np.ndarray:
     v = np.gradient(points[..., :2], axis=0) * fps if len(points) > 1 else np.zeros_like(points[..., :2])
     return np.linalg.norm(v, axis=-1)
+
+
+def level_floor(targets: np.ndarray, fps: float, cfg: IKConfig) -> tuple[np.ndarray, tuple]:
+    """Shear (F, 24, 3) targets so that a plane fitted to the stance feet becomes horizontal.
+
+    Stance samples: for each frame, the lower of the two feet (the lower of its ankle and toe
+    joints) when it moves slower than ``contact_speed``. The plane's constant is kept (the
+    height is settled later on the humanoid's soles); only its slope is removed, and only
+    when the samples span at least a metre.
+    """
+    n = targets.shape[0]
+    if n < 3:
+        return targets, (0.0, 0.0, 0.0)
+    pts, speeds = [], []
+    for ankle, toe in (('left_ankle', 'left_foot'), ('right_ankle', 'right_foot')):
+        a, t = targets[:, JOINTS.index(ankle)], targets[:, JOINTS.index(toe)]
+        low = np.where((a[:, 2] < t[:, 2])[:, None], a, t)
+        pts.append(low)
+        speeds.append(np.linalg.norm(np.gradient(low, axis=0) * fps, axis=-1))
+    pts, speeds = np.stack(pts, 1), np.stack(speeds, 1)          # (F, 2, 3), (F, 2)
+    lower = np.argmin(pts[..., 2], axis=1)
+    sample = pts[np.arange(n), lower]
+    still = speeds[np.arange(n), lower] < cfg.contact_speed
+    sample = sample[still]
+    if len(sample) < 10 or np.ptp(sample[:, 0]) ** 2 + np.ptp(sample[:, 1]) ** 2 < 1.0:
+        return targets, (0.0, 0.0, 0.0)
+    design = np.column_stack([np.ones(len(sample)), sample[:, 0], sample[:, 1]])
+    coef, *_ = np.linalg.lstsq(design, sample[:, 2], rcond=None)
+    b, c = np.clip(coef[1:], -cfg.max_floor_slope, cfg.max_floor_slope)
+    out = targets.copy()
+    out[..., 2] -= b * targets[..., 0] + c * targets[..., 1]
+    return out, (float(coef[0]), float(b), float(c))
 
 
 def _floor_shift(soles: np.ndarray, fps: float, cfg: IKConfig) -> float:

@@ -1,0 +1,57 @@
+"""Retargeting a real clip onto its fitted humanoid: error bound, floor, contacts, limits."""
+
+import numpy as np
+import pytest
+
+from physguide_physics.humanoid import BodyDims, build_humanoid
+from physguide_physics.mocap.bvh import read_bvh
+from physguide_physics.mocap.rigs import resample, to_canonical
+from physguide_physics.retarget import Retargeter
+from physguide_physics.rotations import sixd_to_matrix
+from physguide_physics.skeleton import JOINTS
+
+pytest.importorskip('mujoco')
+
+
+@pytest.fixture(scope='module')
+def walk(mocap_dir):
+    canon = to_canonical(read_bvh(mocap_dir / 'TMoCo_InverseKinematics' / 'bvh' / '02_01.bvh'))
+    pos = resample(canon.positions, canon.fps, 30.0)
+    hum = build_humanoid(BodyDims.fit(pos, canon.height_m))
+    solver = Retargeter(hum)
+    return pos, hum, solver, solver.retarget(pos, 30.0)
+
+
+def test_walk_retargets_within_a_centimetre(walk):
+    pos, hum, solver, res = walk
+    assert res.error.mean() < 0.01, f'mean {res.error.mean() * 1000:.1f} mm'
+    assert res.error.max() < 0.03, f'max {res.error.max() * 1000:.1f} mm'
+    assert np.all(np.isfinite(res.qpos))
+
+
+def test_hinges_stay_within_their_ranges(walk):
+    _, _, solver, res = walk
+    q = res.qpos[:, 7:]
+    assert np.all(q >= solver._lo - 1e-9) and np.all(q <= solver._hi + 1e-9)
+    quat = res.qpos[:, 3:7]
+    np.testing.assert_allclose(np.linalg.norm(quat, axis=1), 1.0, atol=1e-9)
+
+
+def test_stance_foot_on_the_floor_and_walking_contacts(walk):
+    _, _, _, res = walk
+    lowest = res.sole_height.min(axis=1)
+    stance = res.contacts.any(axis=1)
+    assert stance.mean() > 0.8                          # walking: a foot is down most of the time
+    assert np.all(res.contacts.sum(axis=0) > 5)         # each foot has stance phases
+    assert abs(np.median(lowest[stance])) < 0.01        # the stance sole rests on z = 0
+    assert lowest.min() > -0.03                         # no deep ground penetration
+
+
+def test_rotations_6d_rebuild_the_joint_positions(walk):
+    _, hum, solver, res = walk
+    rot = sixd_to_matrix(res.rotations_6d)              # (F, 24, 3, 3)
+    np.testing.assert_allclose(np.linalg.det(rot), 1.0, atol=1e-6)
+    # the pelvis's world rotation equals the root quaternion's
+    from physguide_physics.rotations import quat_to_matrix
+    np.testing.assert_allclose(rot[:, 0], quat_to_matrix(res.qpos[:, 3:7]), atol=1e-6)
+    assert res.joints.shape == (len(res.qpos), len(JOINTS), 3)
