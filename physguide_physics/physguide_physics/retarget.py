@@ -36,7 +36,7 @@ class IKConfig:
     tolerance: float = 1e-4        #: stop a frame when the position update is below this (m)
     contact_height: float = 0.03   #: a foot is in contact when its sole is lower than this (m) ...
     contact_speed: float = 0.25    #: ... and it moves slower than this horizontally (m/s)
-    max_floor_slope: float = 0.05  #: steepest capture-floor tilt corrected (rise per metre)
+    max_floor_slope: float = 0.03  #: steepest capture-floor tilt corrected (rise per metre)
 
 
 @dataclass
@@ -225,11 +225,30 @@ def level_floor(targets: np.ndarray, fps: float, cfg: IKConfig) -> tuple[np.ndar
     sample = pts[np.arange(n), lower]
     still = speeds[np.arange(n), lower] < cfg.contact_speed
     sample = sample[still]
-    if len(sample) < 10 or np.ptp(sample[:, 0]) ** 2 + np.ptp(sample[:, 1]) ** 2 < 1.0:
+    if len(sample) < 10:
         return targets, (0.0, 0.0, 0.0)
-    design = np.column_stack([np.ones(len(sample)), sample[:, 0], sample[:, 1]])
-    coef, *_ = np.linalg.lstsq(design, sample[:, 2], rcond=None)
-    b, c = np.clip(coef[1:], -cfg.max_floor_slope, cfg.max_floor_slope)
+    # slopes only along horizontal directions the stance feet span by at least a metre (the
+    # few decimetres between the two feet say nothing about the floor)
+    center = sample[:, :2].mean(axis=0)
+    _, _, axes = np.linalg.svd(sample[:, :2] - center, full_matrices=False)
+    proj = (sample[:, :2] - center) @ axes.T
+    use = [k for k in range(2) if np.ptp(proj[:, k]) >= 1.0]
+    if not use:
+        return targets, (0.0, 0.0, 0.0)
+    # trimmed least squares: still feet in the air (the top of a hop) are not floor
+    keep = sample[:, 2] <= np.percentile(sample[:, 2], 20) + 0.05
+    for _ in range(3):
+        design = np.column_stack([np.ones(keep.sum()), proj[keep][:, use]])
+        coef, *_ = np.linalg.lstsq(design, sample[keep, 2], rcond=None)
+        resid = sample[:, 2] - np.column_stack([np.ones(len(sample)), proj[:, use]]) @ coef
+        keep = np.abs(resid) < 0.02
+        if keep.sum() < 10:
+            return targets, (0.0, 0.0, 0.0)
+    grad = np.zeros(2)
+    for k, g in zip(use, coef[1:]):
+        grad += g * axes[k]                        # slope vector in world x, y
+    b, c = np.clip(grad, -cfg.max_floor_slope, cfg.max_floor_slope)
+    coef = np.array([coef[0] - grad @ center, b, c])
     out = targets.copy()
     out[..., 2] -= b * targets[..., 0] + c * targets[..., 1]
     return out, (float(coef[0]), float(b), float(c))

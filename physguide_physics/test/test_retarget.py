@@ -55,3 +55,24 @@ def test_rotations_6d_rebuild_the_joint_positions(walk):
     from physguide_physics.rotations import quat_to_matrix
     np.testing.assert_allclose(rot[:, 0], quat_to_matrix(res.qpos[:, 3:7]), atol=1e-6)
     assert res.joints.shape == (len(res.qpos), len(JOINTS), 3)
+
+
+def test_level_floor_recovers_a_tilt_and_ignores_foot_spacing():
+    from physguide_physics.retarget import IKConfig, level_floor
+    fps, n = 30.0, 240
+    t = np.arange(n) / fps
+    targets = np.zeros((n, len(JOINTS), 3))
+    # feet alternate: each stands still for 0.5 s, steps 0.6 m along x; floor rises 2 cm per metre
+    for side, (ankle, toe, y) in enumerate((('left_ankle', 'left_foot', 0.1), ('right_ankle', 'right_foot', -0.1))):
+        step = np.floor((t + 0.5 * side) / 1.0)
+        x = 0.6 * step + 0.3 * side
+        lift = 0.1 * np.clip(np.sin(np.pi * ((t + 0.5 * side) % 1.0 - 0.5) / 0.5), 0, None)
+        floor = 0.02 * x + 0.01 * y * 0          # no lateral tilt
+        targets[:, JOINTS.index(ankle)] = np.column_stack([x, np.full(n, y), floor + 0.08 + lift])
+        targets[:, JOINTS.index(toe)] = np.column_stack([x + 0.12, np.full(n, y + 0.02 * side), floor + 0.02 + lift])
+    out, (a, b, c) = level_floor(targets, fps, IKConfig())
+    assert b == pytest.approx(0.02, abs=0.004)
+    assert abs(c) < 0.004                      # 20 cm between the feet is not a lateral slope
+    toe_z = out[:, JOINTS.index('left_foot'), 2]
+    still = np.abs(np.gradient(toe_z)) < 1e-9
+    assert np.ptp(toe_z[still]) < 0.01       # after levelling the stance toe stays at one height
