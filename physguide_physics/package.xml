@@ -15,6 +15,7 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- mujoco==4.0.1: pip (see README) -->
 
   <test_depend>python3-pytest</test_depend>

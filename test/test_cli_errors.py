@@ -64,7 +64,8 @@ def test_bad_graph_yaml_exits_2(tmp_path, text, needle):
 def test_every_subcommand_has_help():
     for args in (['--help'], ['run', '--help'], ['bag', '--help'], ['bag', 'play', '--help'],
                  ['bag', 'record', '--help'], ['bag', 'info', '--help'], ['demo', '--help'],
-                 ['bench', '--help']):
+                 ['bench', '--help'], ['bench', 'dds', '--help'], ['data', '--help'], ['data', 'build', '--help'],
+                 ['data', 'synth', '--help'], ['data', 'show', '--help']):
         res = physguide(*args)
         assert res.returncode == 0, args
         assert 'usage: physguide' in res.stdout

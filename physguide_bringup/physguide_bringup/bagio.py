@@ -11,6 +11,7 @@ so that bags we write carry message definitions and type hashes that
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -119,50 +120,53 @@ def open_reader(path: str | os.PathLike):
     return reader
 
 
+@contextmanager
+def _reading(path: Path):
+    """An open reader that is closed afterwards (a broken bag may fail to close; that is ignored)."""
+    reader = open_reader(path)
+    try:
+        yield reader
+    finally:
+        try:
+            reader.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+
 def bag_summary(path: str | os.PathLike) -> BagInfo:
     """Summary of a bag from its metadata and index only (cheap; does not read the messages).
 
     Broken metadata and files whose header or footer is damaged are found here;
     damage inside the data surfaces when the messages are read."""
     path = Path(path)
-    reader = open_reader(path)
-    try:
-        topics = tuple(sorted((TopicInfo(c.topic, c.msgtype, c.msgcount) for c in reader.connections),
-                              key=lambda t: t.name))
-        count = reader.message_count
-        end = reader.end_time - 1 if count else 0     # rosbags' end_time is one past the last stamp
-        return BagInfo(str(path), _storage_of(path), reader.start_time if count else 0, end, count, topics)
-    except Exception as err:  # noqa: BLE001
-        raise BagError(f'{path}: cannot read the bag index: {err}') from None
-    finally:
+    with _reading(path) as reader:
         try:
-            reader.close()
-        except Exception:  # noqa: BLE001
-            pass
+            topics = tuple(sorted((TopicInfo(c.topic, c.msgtype, c.msgcount) for c in reader.connections),
+                                  key=lambda t: t.name))
+            count = reader.message_count
+            end = reader.end_time - 1 if count else 0     # rosbags' end_time is one past the last stamp
+            return BagInfo(str(path), _storage_of(path), reader.start_time if count else 0, end, count, topics)
+        except Exception as err:  # noqa: BLE001
+            raise BagError(f'{path}: cannot read the bag index: {err}') from None
 
 
 def bag_info(path: str | os.PathLike) -> BagInfo:
     """Summary of a bag. Reads every message once, so truncated or corrupt data is found here."""
     path = Path(path)
-    reader = open_reader(path)
     counts: dict[str, int] = {}
     start = end = None
     total = 0
-    listed = reader.message_count
-    try:
-        for conn, t, _raw in reader.messages():
-            counts[conn.topic] = counts.get(conn.topic, 0) + 1
-            start = t if start is None else min(start, t)
-            end = t if end is None else max(end, t)
-            total += 1
-        types = {c.topic: c.msgtype for c in reader.connections}
-    except Exception as err:  # noqa: BLE001
-        raise BagError(f'{path}: bag is truncated or corrupt after {total} messages: {err}') from None
-    finally:
+    with _reading(path) as reader:
+        listed = reader.message_count
         try:
-            reader.close()
-        except Exception:  # noqa: BLE001
-            pass
+            for conn, t, _raw in reader.messages():
+                counts[conn.topic] = counts.get(conn.topic, 0) + 1
+                start = t if start is None else min(start, t)
+                end = t if end is None else max(end, t)
+                total += 1
+            types = {c.topic: c.msgtype for c in reader.connections}
+        except Exception as err:  # noqa: BLE001
+            raise BagError(f'{path}: bag is truncated or corrupt after {total} messages: {err}') from None
     if listed and total != listed:
         raise BagError(f'{path}: metadata lists {listed} messages but only {total} could be read '
                        '(bag truncated?)')
@@ -183,8 +187,7 @@ def read_messages(path: str | os.PathLike, topics: Sequence[str] | None = None,
     """Yield the bag's messages in recording order, optionally only ``topics``,
     skipping the first ``start_offset_s`` seconds. Errors surface as :class:`BagError`."""
     path = Path(path)
-    reader = open_reader(path)
-    try:
+    with _reading(path) as reader:
         conns = list(reader.connections)
         if topics:
             missing = sorted(set(topics) - {c.topic for c in conns})
@@ -201,11 +204,6 @@ def read_messages(path: str | os.PathLike, topics: Sequence[str] | None = None,
             raise
         except Exception as err:  # noqa: BLE001
             raise BagError(f'{path}: bag is truncated or corrupt after {n} messages: {err}') from None
-    finally:
-        try:
-            reader.close()
-        except Exception:  # noqa: BLE001
-            pass
 
 
 class BagWriter:

@@ -173,6 +173,14 @@ def cmd_bench_dds(args) -> int:
     return run_bench(count=args.count, rate=args.rate, json_path=args.json)
 
 
+def _group(sub, name: str, help_text: str, description: str, metavar: str):
+    """A subcommand that has subcommands of its own (bag, bench, data)."""
+    parser = sub.add_parser(name, help=help_text, description=description)
+    children = parser.add_subparsers(dest=f'{name}_command', metavar=metavar)
+    children.required = True
+    return children
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog='physguide',
@@ -194,10 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument('--list', action='store_true', help='list the node executables a graph may use')
     r.set_defaults(func=cmd_run)
 
-    b = sub.add_parser('bag', help='play, record and inspect rosbag2 bags',
-                       description='rosbag2 bags (MCAP or sqlite3) without a ROS install.')
-    bsub = b.add_subparsers(dest='bag_command', metavar='<bag command>')
-    bsub.required = True
+    bsub = _group(sub, 'bag', 'play, record and inspect rosbag2 bags',
+                  'rosbag2 bags (MCAP or sqlite3) without a ROS install.', '<bag command>')
 
     play = bsub.add_parser('play', help='publish a bag with its original stamps and /clock',
                            description='Publish every message of a bag as recorded (original bytes and '
@@ -233,11 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
     info.add_argument('bag', help='bag directory')
     info.set_defaults(func=cmd_bag_info)
 
-    be = sub.add_parser('bench', help='benchmarks (they print figures; tests check correctness)',
-                        description='Benchmarks of the stack. Each is bounded in count and time and '
-                                    'talks over loopback only.')
-    besub = be.add_subparsers(dest='bench_command', metavar='<benchmark>')
-    besub.required = True
+    besub = _group(sub, 'bench', 'benchmarks (they print figures; tests check correctness)',
+                   'Benchmarks of the stack. Each is bounded in count and time and talks over loopback only.',
+                   '<benchmark>')
     dds = besub.add_parser('dds', help='cross-process latency and loss: shipped DDS profile vs defaults',
                            description='Publish keypoints (reliable) and 640x480 rgb8 images (best effort) '
                                        'from one process to another at a fixed rate, with the shipped '
@@ -248,11 +252,9 @@ def build_parser() -> argparse.ArgumentParser:
     dds.add_argument('--json', help='also write the figures to this JSON file')
     dds.set_defaults(func=cmd_bench_dds)
 
-    da = sub.add_parser('data', help='motion capture data: build the data set, synthetic bags, pictures',
-                        description='Build the retargeted data set from BVH / ASF-AMC files, write synthetic '
-                                    'observation bags, and draw clips.')
-    dsub = da.add_subparsers(dest='data_command', metavar='<data command>')
-    dsub.required = True
+    dsub = _group(sub, 'data', 'motion capture data: build the data set, synthetic bags, pictures',
+                  'Build the retargeted data set from BVH / ASF-AMC files, write synthetic observation bags, '
+                  'and draw clips.', '<data command>')
     db = dsub.add_parser('build', help='retarget a directory of BVH / ASF-AMC files onto the humanoid',
                          description='Read every BVH and AMC file under --mocap, map it onto the canonical '
                                      'skeleton, resample to 30 fps, fit a body per subject, retarget, and write '

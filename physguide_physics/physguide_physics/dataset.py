@@ -58,7 +58,7 @@ class Source:
     skeleton: Path | None      #: the ASF for an AMC file
     clip_id: str               #: unique id from the path relative to the mocap root
     subject: str               #: subject (for the split)
-    body_id: str               #: subject within its source folder (one body each)
+    body_id: str               #: subject within its source folder (one body per skeleton of it)
 
 
 def split_of(subject: str) -> str:
