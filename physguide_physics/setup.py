@@ -10,7 +10,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
-    install_requires=['setuptools', 'numpy', 'mujoco', 'tqdm'],
+    install_requires=['setuptools', 'numpy', 'mujoco==4.0.1', 'tqdm'],
     zip_safe=True,
     maintainer='physguide maintainers',
     maintainer_email='maintainers@physguide.dev',
