@@ -128,7 +128,7 @@ def cmd_data_build(args) -> int:
         return _err('physguide data build', 'give --mocap <dir of BVH / ASF-AMC files> (no ../shared/data/mocap '
                     'or $PHYSGUIDE_DATA/mocap here)', 2)
     try:
-        report = build(mocap, args.out, progress=not args.no_progress, only=args.only)
+        report = build(mocap, args.out, progress=not args.no_progress, only=args.only, unit=args.unit, up=args.up)
     except MocapError as err:
         return _err('physguide data build', str(err))
     print(format_report(report))
@@ -263,6 +263,10 @@ def build_parser() -> argparse.ArgumentParser:
     db.add_argument('--out', default='build/data', help='output directory (default build/data)')
     db.add_argument('--json', help='also write the report (per clip: frames, duration, errors) here')
     db.add_argument('--only', nargs='+', help='only clips whose id contains one of these strings')
+    db.add_argument('--unit', type=float, help='metres per file unit for every file (default: from the file '
+                    'where it says, else inferred from the body height)')
+    db.add_argument('--up', choices=('+x', '-x', '+y', '-y', '+z', '-z'),
+                    help='up axis of every file (default: inferred, the head is up)')
     db.add_argument('--no-progress', action='store_true', help='no progress bars')
     db.set_defaults(func=cmd_data_build)
     ds = dsub.add_parser('synth', help='synthetic keypoint bag of a built clip',

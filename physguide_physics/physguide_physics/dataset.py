@@ -132,10 +132,10 @@ def _body_key(src: Source, positions: np.ndarray) -> str:
     return f'{src.body_id}:{digest}'
 
 
-def load_canonical(src: Source):
+def load_canonical(src: Source, unit: float | None = None, up: str | None = None):
     """Canonical motion of one source at 30 fps: (positions (F, 24, 3), info dict)."""
     clip = read_asf_amc(src.skeleton, src.path) if src.skeleton else read_bvh(src.path)
-    canon = to_canonical(clip)
+    canon = to_canonical(clip, unit=unit, up=up)
     pos = resample(canon.positions, canon.fps, FPS)
     info = {'rig': canon.rig, 'unit': canon.unit, 'meters_per_unit': canon.meters_per_unit,
             'up_axis': canon.up_axis, 'height_m': canon.height_m, 'source_fps': canon.fps}
@@ -143,8 +143,12 @@ def load_canonical(src: Source):
 
 
 def build(mocap_dir: str | Path, out_dir: str | Path, progress: bool = True,
-          ik: IKConfig = IKConfig(), only: list[str] | None = None) -> dict:
-    """Build the dataset; returns the report (also written to ``<out>/index.json``)."""
+          ik: IKConfig = IKConfig(), only: list[str] | None = None,
+          unit: float | None = None, up: str | None = None) -> dict:
+    """Build the dataset; returns the report (also written to ``<out>/index.json``).
+
+    ``unit`` (metres per file unit) and ``up`` ('+y', ...) apply to every file when given.
+    """
     from tqdm import tqdm
     out = Path(out_dir)
     for sub in ('clips', 'bodies', 'cache'):
@@ -158,14 +162,14 @@ def build(mocap_dir: str | Path, out_dir: str | Path, progress: bool = True,
     # 1. read and map every clip (cached by file hash)
     canon: dict[str, tuple] = {}
     for src in tqdm(sources, desc='read mocap', unit='clip', disable=not progress):
-        key = _hash_files(src.path, src.skeleton)
+        key = _hash_files(src.path, src.skeleton) + (f'_u{unit:g}' if unit else '') + (f'_{up}' if up else '')
         cache = out / 'cache' / f'canon_{key}.npz'
         try:
             if cache.exists():
                 z = np.load(cache, allow_pickle=False)
                 pos, info = z['positions'], json.loads(str(z['info']))
             else:
-                pos, info = load_canonical(src)
+                pos, info = load_canonical(src, unit, up)
                 np.savez_compressed(cache, positions=pos, info=json.dumps(info))
             if len(pos) < 2:
                 raise MocapError(f'{src.path}: fewer than 2 frames at {FPS:g} fps')

@@ -42,3 +42,15 @@ def test_resample_keeps_duration_and_interpolates():
     y = resample(x, 120.0, 30.0)
     assert y.shape == (31, 3)
     np.testing.assert_allclose(y[:, 0], np.arange(31) * 4.0)
+
+
+def test_unit_and_up_can_be_given(mocap_dir):
+    clip = read_bvh(mocap_dir / 'TMoCo_InverseKinematics' / 'bvh' / '02_01.bvh')
+    inferred = to_canonical(clip)
+    given = to_canonical(clip, unit=inferred.meters_per_unit * 2, up='+y')
+    assert given.unit == 'given' and given.up_axis == '+y' == inferred.up_axis
+    np.testing.assert_allclose(given.positions, 2 * inferred.positions)
+    sideways = to_canonical(clip, up='+x')
+    assert sideways.up_axis == '+x'
+    with pytest.raises(MocapError, match='up axis'):
+        to_canonical(clip, up='up')

@@ -227,14 +227,27 @@ class CanonicalMotion:
     height_m: float
 
 
-def to_canonical(clip: MocapClip, rig_name: str | None = None, unit: float | None = None) -> CanonicalMotion:
-    """Map a clip onto the canonical skeleton, in metres with z up."""
+UP_AXES = ('+x', '-x', '+y', '-y', '+z', '-z')
+
+
+def to_canonical(clip: MocapClip, rig_name: str | None = None, unit: float | None = None,
+                 up: str | None = None) -> CanonicalMotion:
+    """Map a clip onto the canonical skeleton, in metres with z up.
+
+    ``unit`` (metres per file unit) and ``up`` (one of :data:`UP_AXES`) override what is
+    inferred from the file.
+    """
     rig, funcs = match_rig(clip, rig_name)
     pos = clip.positions[1:] if rig.skip_first_frame and clip.frames > 1 else clip.positions
     canon = np.stack([funcs[j](pos) for j in JOINTS], axis=1)      # (F, 24, 3) file units
     canon = _repair_degenerate(canon, clip.path)
     up_vec = np.mean(canon[:, JOINTS.index('head')] - 0.5 * (canon[:, JOINTS.index('left_ankle')]
                                                               + canon[:, JOINTS.index('right_ankle')]), axis=0)
+    if up is not None:
+        if up not in UP_AXES:
+            raise MocapError(f'up axis {up!r}: use one of {", ".join(UP_AXES)}')
+        up_vec = np.zeros(3)
+        up_vec['xyz'.index(up[1])] = 1.0 if up[0] == '+' else -1.0
     rot = _up_rotation(up_vec)
     up_name = ('+' if up_vec[np.argmax(np.abs(up_vec))] > 0 else '-') + 'xyz'[int(np.argmax(np.abs(up_vec)))]
     height_units = stature_units(canon)
