@@ -1,19 +1,19 @@
 """`physguide data build | synth | show` on real motion capture, end to end."""
 
 import json
-import os
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from helpers import ROOT, physguide
+from helpers import physguide
 
 from physguide_bringup.bagio import bag_info, read_messages
 
-MOCAP = Path(os.environ.get('PHYSGUIDE_DATA', ROOT.parent / 'shared' / 'data')) / 'mocap'
-pytestmark = pytest.mark.skipif(not MOCAP.is_dir(), reason=f'no motion capture at {MOCAP}')
+from physguide_physics.datadir import default_mocap_dir
+
+MOCAP = default_mocap_dir()
+pytestmark = pytest.mark.skipif(MOCAP is None, reason='no motion capture data found (set PHYSGUIDE_DATA)')
 WALK = 'TMoCo_InverseKinematics__bvh__02_01'
 
 

@@ -113,9 +113,9 @@ def cmd_demo(args) -> int:
 # --- data ------------------------------------------------------------------------
 
 def _default_mocap() -> str | None:
-    from .paths import default_data_dir
-    d = default_data_dir()
-    return str(d / 'mocap') if d is not None and (d / 'mocap').is_dir() else None
+    from physguide_physics.datadir import default_mocap_dir
+    d = default_mocap_dir()
+    return str(d) if d is not None else None
 
 
 def cmd_data_build(args) -> int:

@@ -1,4 +1,4 @@
-"""Where physguide's shipped files and the user's data are (ROS-free).
+"""Where physguide's shipped files are (ROS-free); the user's data: :mod:`physguide_physics.datadir`.
 
 Config and launch files are looked up in the source tree first (editable
 installs, a checkout), then in the package's ament share directory (colcon or
@@ -7,7 +7,6 @@ wheel installs), so the same code works in pip mode and in a ROS 2 workspace.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 PACKAGE = 'physguide_bringup'
@@ -38,18 +37,3 @@ def repo_root() -> Path | None:
     root = _SOURCE_ROOT.parent
     return root if (root / 'physguide_msgs').is_dir() else None
 
-
-def default_data_dir() -> Path | None:
-    """Default data location: $PHYSGUIDE_DATA, else ``../shared/data`` beside the checkout.
-
-    Returns None when neither exists; callers then ask the user for a path.
-    """
-    env = os.environ.get('PHYSGUIDE_DATA')
-    if env:
-        return Path(env)
-    root = repo_root()
-    if root is not None:
-        cand = root.parent / 'shared' / 'data'
-        if cand.is_dir():
-            return cand
-    return None

@@ -1,15 +1,12 @@
-import os
-from pathlib import Path
-
 import pytest
+
+from physguide_physics.datadir import default_mocap_dir
 
 
 @pytest.fixture(scope='session')
-def mocap_dir() -> Path:
-    """The shared motion capture (``$PHYSGUIDE_DATA/mocap`` or ``../shared/data/mocap``)."""
-    base = Path(os.environ['PHYSGUIDE_DATA']) if os.environ.get('PHYSGUIDE_DATA') else \
-        Path(__file__).resolve().parents[2].parent / 'shared' / 'data'
-    path = base / 'mocap'
-    if not path.is_dir():
-        pytest.skip(f'no motion capture data at {path} (set PHYSGUIDE_DATA)')
+def mocap_dir():
+    """The shared motion capture (``$PHYSGUIDE_DATA/mocap`` or ``shared/data/mocap`` beside the checkout)."""
+    path = default_mocap_dir()
+    if path is None:
+        pytest.skip('no motion capture data found (set PHYSGUIDE_DATA to the folder holding mocap/)')
     return path
