@@ -101,7 +101,7 @@ def discover(mocap_dir: str | Path) -> list[Source]:
         m = re.match(r'^(\d+)_\d+', path.stem)
         subject = f'cmu{int(m.group(1))}' if m else folder
         clip_id = re.sub(r'[^A-Za-z0-9_.-]+', '_', rel.with_suffix('').as_posix().replace('/', '__'))
-        out.append(Source(path, asf, clip_id, subject, f'{folder}:{subject}'))
+        out.append(Source(path, asf, clip_id, subject, subject if subject == folder else f'{folder}:{subject}'))
     if not out:
         raise MocapError(f'{root}: no .bvh or .amc files found')
     return out
