@@ -69,7 +69,7 @@ def write_sample_bag(path: str | Path, frames: int = 150, seed: int = 0,
         prev_ns = None
         for i in range(frames):
             t_ns = start_s * 1_000_000_000 + int(round(i * 1e9 / FPS))
-            fault = FAULTS.get(i) if i < frames else None
+            fault = FAULTS.get(i)
             stamp_ns = t_ns
             if fault == 'duplicate_stamp' and prev_ns is not None:
                 stamp_ns = prev_ns

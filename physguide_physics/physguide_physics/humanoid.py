@@ -32,7 +32,6 @@ import numpy as np
 
 from .skeleton import JOINTS, PARENTS, SkeletonError
 
-G = 9.81
 
 # --- hinges: (axis name, axis for the LEFT side, range min, range max in degrees) ---------------
 # Axes are such that a positive angle is the named motion (left side); the right side mirrors them.
