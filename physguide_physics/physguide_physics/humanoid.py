@@ -133,9 +133,24 @@ def hinges_of(joint: str) -> tuple:
                  for ax, v, lo, hi in spec)
 
 
+def tree_order() -> list[str]:
+    """Bodies in MuJoCo's order: depth first, children in :data:`JOINTS` order (the MJCF's
+    document order, which is also the order of qpos, qvel and the actuators)."""
+    out = []
+
+    def visit(i):
+        if JOINTS[i] in BODIES:
+            out.append(JOINTS[i])
+        for c in range(len(JOINTS)):
+            if PARENTS[c] == i:
+                visit(c)
+    visit(0)
+    return out
+
+
 def hinge_names() -> list[str]:
-    """All hinge names in model order (the URDF's and JointState's joint names)."""
-    return [h[0] for j in BODIES[1:] for h in hinges_of(j)]
+    """All hinge names in qpos order (the URDF's and JointState's joint names)."""
+    return [h[0] for j in tree_order()[1:] for h in hinges_of(j)]
 
 
 @dataclass(frozen=True)
@@ -317,7 +332,7 @@ class Humanoid:
     dims: BodyDims
     mjcf: str
     urdf: str
-    hinges: tuple[str, ...]            #: hinge names, in qpos order after the 7 root coordinates
+    hinges: tuple[str, ...]            #: hinge names, in qpos (and actuator) order after the 7 root coordinates
     ctrl_limit: np.ndarray             #: (n_hinges,) peak torque per hinge (N m), the servos' forcerange
     kp: np.ndarray                     #: (n_hinges,) servo stiffness (N m / rad)
     kd: np.ndarray                     #: (n_hinges,) servo damping (N m s / rad)
@@ -402,6 +417,10 @@ def build_humanoid(dims: BodyDims, name: str = 'physguide_humanoid', floor: bool
     # Position servos (ctrl = target angle, radians): the damping term is integrated implicitly
     # by implicitfast, which keeps stiff PD stable at 200 Hz; force limited to the joint's strength.
     # A feed-forward torque (inverse dynamics) goes to qfrc_applied.
+    order = hinge_names()                          # qpos order; bodies were added in JOINTS order
+    perm = [hinges.index(h) for h in order]
+    hinges = order
+    ctrl, kp, kd = ([vals[i] for i in perm] for vals in (ctrl, kp, kd))
     act = ET.SubElement(mj, 'actuator')
     for hname, limit, p_gain, d_gain in zip(hinges, ctrl, kp, kd):
         ET.SubElement(act, 'position', name=hname, joint=hname, kp=f'{p_gain:.5g}', kv=f'{d_gain:.5g}',

@@ -35,7 +35,7 @@ def test_urdf_twin_has_the_same_joints_and_axes():
     model = hum.model()
     robot = ET.fromstring(hum.urdf.split('?>', 1)[1])
     urdf = {j.get('name'): j for j in robot.iter('joint') if j.get('type') == 'revolute'}
-    assert list(urdf) == hinge_names() == list(hum.hinges)
+    assert sorted(urdf) == sorted(hinge_names()) and list(hum.hinges) == hinge_names()
     for name in hum.hinges:
         jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
         axis = np.array([float(v) for v in urdf[name].find('axis').get('xyz').split()])
@@ -67,3 +67,18 @@ def test_fit_recovers_bone_lengths_and_rejects_bad_input():
         BodyDims.fit(np.zeros((3, 10, 3)), 1.6)
     with pytest.raises(HumanoidError):
         BodyDims.standard(4.0)
+
+
+def test_hinge_names_follow_qpos_and_actuator_order():
+    hum = build_humanoid(BodyDims.standard(1.75))
+    model = hum.model()
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(1, model.njnt)]
+    assert names == list(hum.hinges) == hinge_names()
+    assert list(model.jnt_qposadr[1:]) == list(range(7, model.nq))
+    assert list(model.actuator_trnid[:, 0]) == list(range(1, model.njnt))
+    acts = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in range(model.nu)]
+    assert acts == names
+    # each actuator's force limit is its own joint's strength
+    knee = names.index('left_knee_y')
+    wrist = names.index('left_wrist_x')
+    assert model.actuator_forcerange[knee, 1] > 5 * model.actuator_forcerange[wrist, 1]

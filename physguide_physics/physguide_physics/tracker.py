@@ -1,0 +1,424 @@
+"""Physics tracker: the simulated humanoid follows a reference motion (ROS-free).
+
+Controller (model-based, per frame of the reference at ``fps``, simulated with ``substeps``
+MuJoCo steps per frame, 240 Hz by default, real gravity and floor contact):
+
+* position servos on every hinge toward the reference angles, interpolated over the substeps;
+* inverse-dynamics feed-forward: ``mj_inverse`` on the reference (contacts off) gives the
+  generalized forces that realise it; the root part of them (the wrench the environment must
+  supply) is distributed, by least squares, to the feet that are on the floor in the
+  simulation, and the hinge torques are corrected by those contact forces through the feet's
+  Jacobians; the servos' damping on the reference velocity is added back;
+* a residual root force and torque (residual force control): a PD on the root's position and
+  orientation error plus whatever part of the root wrench the feet cannot carry, clipped to
+  ``residual_force`` times body weight and ``residual_torque`` times body weight times height.
+  With ``residual_force`` < 1 the character cannot hold itself in the air.
+
+Success: a frame fails when the mean distance between simulated and reference joint sites
+exceeds ``fail_error`` (m) or the pelvis drops below ``fall_height`` times its reference
+height; the character is then re-seeded from the reference (the frame is masked and the
+reset counted). A step with NaN or MuJoCo's bad-acceleration warning is reset the same way
+(reason ``unstable``); a reference frame with NaN or absurd speed is not tracked: the last
+valid reference is held and the frame is reported ``invalid_reference``. No NaN leaves here.
+
+Streaming: :meth:`Tracker.simulate` re-simulates the uncommitted window from the committed
+state (exact MuJoCo state, so the same inputs give the same outputs) as often as asked,
+and ``commit=k`` moves the committed state past the first k frames. The model is built once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .humanoid import CONTACT_BODIES, Humanoid
+from .skeleton import JOINTS
+
+G = 9.81
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Settings of the tracker (defaults are what the benchmark measures)."""
+
+    fps: float = 30.0                 #: reference frame rate
+    substeps: int = 8                 #: MuJoCo steps per frame (8 at 30 fps: 240 Hz)
+    residual_force: float = 0.3       #: residual root force bound, times body weight (< 1: no floating)
+    residual_torque: float = 0.1      #: residual root torque bound, times body weight times height
+    root_kp: float = 400.0            #: residual PD on root position (1/s^2, times mass)
+    root_kd: float = 40.0             #: (1/s, times mass)
+    rot_kp: float = 200.0             #: residual PD on root orientation (1/s^2, times m H^2 / 12)
+    rot_kd: float = 30.0
+    feedforward: bool = True          #: inverse-dynamics feed-forward
+    servo_hz: float = 4.0             #: servo bandwidth: kp = (2 pi f)^2 M_ii, kv = 2 zeta (2 pi f) M_ii
+    servo_damping: float = 0.5        #: zeta of the servos
+    servo_saturation: float = 0.2     #: stiffness floor: a servo reaches its strength at this error (rad)
+    fail_error: float = 0.25          #: a frame fails above this mean joint distance (m)
+    fall_height: float = 0.5          #: ... or when the pelvis is below this share of its reference height
+    max_hinge_speed: float = 40.0     #: reference hinge speed above this (rad/s) is invalid
+    max_root_speed: float = 15.0      #: reference root speed above this (m/s) is invalid
+
+
+@dataclass
+class ContactInfo:
+    """Contact of one monitored body with the floor in one frame."""
+
+    body: str
+    in_contact: bool
+    normal_force: float
+    point: np.ndarray
+    normal: np.ndarray
+
+
+@dataclass
+class TrackResult:
+    """What the simulated character did over a window of N frames."""
+
+    qpos: np.ndarray                 #: (N, nq) simulated generalized coordinates
+    joints: np.ndarray               #: (N, 24, 3) simulated joint sites (world, m)
+    success: np.ndarray              #: (N,) bool
+    error: np.ndarray                #: (N,) mean joint distance to the reference (m)
+    reasons: list                    #: (N,) 'ok', 'tracking_error', 'fall', 'unstable', 'invalid_reference'
+    contacts: list                   #: (N,) lists of ContactInfo, one per monitored body
+    resets: int                      #: resets in this window
+    residual: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))  #: (N, 6) mean residual wrench
+
+
+def _friction_cone(forces: np.ndarray, mu: float) -> np.ndarray:
+    """(P, 3) world forces projected to have a non-negative normal (z) and |tangential| <= mu z."""
+    out = forces.copy()
+    out[:, 2] = np.maximum(out[:, 2], 0.0)
+    tang = np.linalg.norm(out[:, :2], axis=1)
+    cap = mu * out[:, 2]
+    scale = np.where(tang > cap, cap / np.maximum(tang, 1e-12), 1.0)
+    out[:, :2] *= scale[:, None]
+    return out
+
+
+class Tracker:
+    """MuJoCo tracking of reference motions for one humanoid."""
+
+    def __init__(self, humanoid: Humanoid, config: TrackerConfig = TrackerConfig()):
+        import mujoco
+        self._mj = mujoco
+        self.humanoid = humanoid
+        self.config = config
+        m = humanoid.model()
+        m.opt.timestep = 1.0 / (config.fps * config.substeps)
+        self.model = m
+        self.data = mujoco.MjData(m)
+        self.ref_model = humanoid.model()
+        self.ref_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+        self.ref_data = mujoco.MjData(self.ref_model)
+        self.nq, self.nv = m.nq, m.nv
+        self.mass = float(m.body_subtreemass[1])
+        self.height = float(humanoid.dims.height)
+        self.site_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f'site_{j}') for j in JOINTS]
+        self.contact_bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in CONTACT_BODIES]
+        self.foot_bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b)
+                            for b in ('left_ankle', 'right_ankle', 'left_foot', 'right_foot')]
+        self.floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, 'floor')
+        self.friction = float(m.geom_friction[self.floor][0])
+        self.torque_limit = np.asarray(humanoid.ctrl_limit)
+        self.kv = self._tune_servos()
+        self.ctrl_lo = m.actuator_ctrlrange[:, 0].copy()
+        self.ctrl_hi = m.actuator_ctrlrange[:, 1].copy()
+        self.torque_limit = np.asarray(humanoid.ctrl_limit)
+        self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self._committed = None
+        self.total_resets = 0
+        self._jacp = np.zeros((3, self.nv))
+        self._jacr = np.zeros((3, self.nv))
+
+    def _tune_servos(self) -> np.ndarray:
+        """Servo gains from the joint-space inertia at the rest pose (critically damped at
+        ``servo_hz``), so light and heavy segments track alike; returns kv per hinge."""
+        mj, m = self._mj, self.model
+        d = mj.MjData(m)
+        d.qpos[:] = self.humanoid.rest_qpos()
+        mj.mj_forward(m, d)
+        full = np.zeros((m.nv, m.nv))
+        mj.mj_fullM(m, d, full)
+        dof = m.jnt_dofadr[m.actuator_trnid[:, 0]]
+        inertia = np.diag(full)[dof]
+        omega = 2 * np.pi * self.config.servo_hz
+        # light distal joints that carry the body in stance (ankles) need more than their own
+        # inertia suggests: the stiffness never falls below strength / saturation error
+        kp = np.maximum(omega ** 2 * inertia, self.torque_limit / self.config.servo_saturation)
+        kv = 2 * self.config.servo_damping * np.sqrt(kp * inertia)
+        m.actuator_gainprm[:, 0] = kp
+        m.actuator_biasprm[:, 1] = -kp
+        m.actuator_biasprm[:, 2] = -kv
+        return kv
+
+    # --- state ---------------------------------------------------------------------------------
+    def _get_state(self) -> np.ndarray:
+        mj = self._mj
+        state = np.empty(mj.mj_stateSize(self.model, self._spec))
+        mj.mj_getState(self.model, self.data, state, self._spec)
+        return state
+
+    def _set_state(self, state: np.ndarray) -> None:
+        self._mj.mj_setState(self.model, self.data, state, self._spec)
+        self._mj.mj_forward(self.model, self.data)
+
+    def seed(self, qpos: np.ndarray, qvel: np.ndarray | None = None) -> None:
+        """Put the character at ``qpos`` (and ``qvel``), out of the floor, and commit that state."""
+        self.seed_state_from(qpos, np.zeros(self.nv) if qvel is None else qvel)
+        self._committed = self._get_state()
+
+    def _lowest_point(self) -> float:
+        """Lowest z over the character's geoms (boxes, capsules, spheres)."""
+        m, d = self.model, self.data
+        low = np.inf
+        for g in range(m.ngeom):
+            if g == self.floor:
+                continue
+            rot = d.geom_xmat[g].reshape(3, 3)
+            size = m.geom_size[g]
+            z = d.geom_xpos[g][2]
+            kind = m.geom_type[g]
+            if kind == self._mj.mjtGeom.mjGEOM_BOX:
+                z -= np.abs(rot[2]) @ size
+            elif kind == self._mj.mjtGeom.mjGEOM_CAPSULE:
+                z -= abs(rot[2, 2]) * size[1] + size[0]
+            else:
+                z -= size[0]
+            low = min(low, z)
+        return float(low)
+
+    @property
+    def committed(self) -> bool:
+        return self._committed is not None
+
+    # --- reference ---------------------------------------------------------------------------------
+    def _reference_rates(self, ref: np.ndarray, valid: np.ndarray):
+        """qvel and qacc of the reference by finite differences (zero where invalid)."""
+        mj, m = self._mj, self.model
+        n = len(ref)
+        qvel = np.zeros((n, self.nv))
+        fps = self.config.fps
+        for k in range(n):
+            a, b = max(k - 1, 0), min(k + 1, n - 1)
+            if b == a or not (valid[a] and valid[b]):
+                continue
+            mj.mj_differentiatePos(m, qvel[k], (b - a) / fps, ref[a], ref[b])
+        qacc = np.gradient(qvel, axis=0) * fps if n > 1 else np.zeros_like(qvel)
+        return qvel, qacc
+
+    def _valid(self, ref: np.ndarray, prev: np.ndarray | None) -> np.ndarray:
+        """Frames that can be tracked: finite, and reached from the previous finite frame at a
+        plausible speed (a jump makes that one frame invalid, not the rest of the window)."""
+        ok = np.all(np.isfinite(ref), axis=1)
+        cfg = self.config
+        last = prev
+        for k in range(len(ref)):
+            if not ok[k]:
+                continue
+            if last is not None:
+                dh = np.abs(ref[k, 7:] - last[7:]) * cfg.fps
+                dr = np.linalg.norm(ref[k, :3] - last[:3]) * cfg.fps
+                if dh.max() > cfg.max_hinge_speed or dr > cfg.max_root_speed:
+                    ok[k] = False
+            last = ref[k]
+        return ok
+
+    def _sites(self, data) -> np.ndarray:
+        return data.site_xpos[self.site_ids].copy()
+
+    # --- control ---------------------------------------------------------------------------------
+    def _feedforward(self, q_ref, v_ref, a_ref):
+        """Hinge feed-forward torques and the root wrench the floor cannot supply.
+
+        ``mj_inverse`` (contacts off) gives the generalized force that realises the reference;
+        its root part must come from outside. It is shared among the simulation's current
+        floor contact points as point forces (least squares, then projected on the friction
+        cone with a non-negative normal), so that only wrenches the feet can really push
+        are assumed; the hinge torques are corrected by those forces through the contact
+        Jacobians, and what the contacts cannot supply is left to the bounded residual.
+        """
+        mj, m, d, rd = self._mj, self.model, self.data, self.ref_data
+        rd.qpos[:], rd.qvel[:], rd.qacc[:] = q_ref, v_ref, a_ref
+        mj.mj_inverse(self.ref_model, rd)
+        tau = rd.qfrc_inverse.copy()
+        wrench = tau[:6].copy()
+        points = self._contact_points()
+        if points:
+            jac = np.empty((3 * len(points), self.nv))
+            for i, (pos, body) in enumerate(points):
+                mj.mj_jac(m, d, self._jacp, None, pos, body)
+                jac[3 * i:3 * i + 3] = self._jacp
+            a_root = jac[:, :6].T                                   # (6, 3 P)
+            reg = 1e-6 * np.eye(a_root.shape[1])
+            force = np.linalg.solve(a_root.T @ a_root + reg, a_root.T @ wrench)
+            force = _friction_cone(force.reshape(-1, 3), self.friction).ravel()
+            contact_gen = jac.T @ force
+            tau = tau - contact_gen
+            wrench = wrench - contact_gen[:6]
+        hinge = tau[6:] + self.kv * v_ref[6:]
+        return np.clip(hinge, -self.torque_limit, self.torque_limit), wrench
+
+    def _contact_points(self) -> list:
+        """(position, body) of each current contact between a foot and the floor."""
+        d, m = self.data, self.model
+        out = []
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.geom1 != self.floor and c.geom2 != self.floor:
+                continue
+            body = int(m.geom_bodyid[c.geom2 if c.geom1 == self.floor else c.geom1])
+            if body in self.foot_bodies:
+                out.append((np.array(c.pos), body))
+        return out
+
+    def _residual(self, q_ref, v_ref, extra: np.ndarray) -> np.ndarray:
+        """Residual root wrench (world force, body-frame torque as the free joint's dofs), bounded."""
+        mj, d, cfg = self._mj, self.data, self.config
+        m, h = self.mass, self.height
+        dp = q_ref[:3] - d.qpos[:3]
+        dv = v_ref[:3] - d.qvel[:3]
+        force = m * (cfg.root_kp * dp + cfg.root_kd * dv) + extra[:3]
+        err = np.zeros(3)
+        mj.mju_subQuat(err, q_ref[3:7], d.qpos[3:7])      # in the body frame, like the free joint's dofs
+        inertia = m * h * h / 12.0
+        torque = inertia * (cfg.rot_kp * err + cfg.rot_kd * (v_ref[3:6] - d.qvel[3:6])) + extra[3:]
+        fmax = cfg.residual_force * m * G
+        tmax = cfg.residual_torque * m * G * h
+        fn, tn = np.linalg.norm(force), np.linalg.norm(torque)
+        if fn > fmax:
+            force *= fmax / fn
+        if tn > tmax:
+            torque *= tmax / tn
+        return np.concatenate([force, torque])
+
+    # --- contacts ---------------------------------------------------------------------------------
+    def contacts(self) -> list:
+        """One ContactInfo per monitored body, from the current simulation state."""
+        mj, m, d = self._mj, self.model, self.data
+        acc = {b: [0.0, np.zeros(3), np.zeros(3)] for b in self.contact_bodies}
+        f6 = np.zeros(6)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.geom1 != self.floor and c.geom2 != self.floor:
+                continue
+            body = m.geom_bodyid[c.geom2 if c.geom1 == self.floor else c.geom1]
+            if body not in acc:
+                continue
+            mj.mj_contactForce(m, d, i, f6)
+            fn = max(float(f6[0]), 0.0)
+            normal = np.array(c.frame[:3]) * (1.0 if c.geom1 == self.floor else -1.0)
+            acc[body][0] += fn
+            acc[body][1] += fn * np.array(c.pos)
+            acc[body][2] += fn * normal
+        out = []
+        for name, body in zip(CONTACT_BODIES, self.contact_bodies):
+            fn, p, n = acc[body]
+            if fn > 1e-6:
+                nn = n / max(np.linalg.norm(n), 1e-12)
+                out.append(ContactInfo(name, True, fn, p / fn, nn))
+            else:
+                out.append(ContactInfo(name, False, 0.0, np.zeros(3), np.zeros(3)))
+        return out
+
+    # --- the loop ---------------------------------------------------------------------------------
+    def simulate(self, reference: np.ndarray, commit: int = 0) -> TrackResult:
+        """Track (N, nq) reference frames from the committed state; commit the first ``commit``."""
+        mj, m, d, cfg = self._mj, self.model, self.data, self.config
+        ref = np.array(reference, dtype=np.float64, copy=True)
+        if ref.ndim != 2 or ref.shape[1] != self.nq:
+            raise ValueError(f'reference must be (N, {self.nq}), got {ref.shape}')
+        n = len(ref)
+        if not 0 <= commit <= n:
+            raise ValueError(f'commit must be within 0..{n}, got {commit}')
+        prev = None
+        fresh = self._committed is None
+        if fresh:
+            if not np.any(np.all(np.isfinite(ref), axis=1)):
+                raise ValueError('the reference has no finite frame to start from')
+        else:
+            self._set_state(self._committed)
+            prev = d.qpos.copy()
+        valid = self._valid(ref, prev)
+        # hold the last valid reference over invalid frames
+        last = prev if prev is not None else ref[np.argmax(valid)]
+        for k in range(n):
+            if valid[k]:
+                last = ref[k]
+            else:
+                ref[k] = last
+        ref_qvel, ref_qacc = self._reference_rates(ref, valid)
+        if fresh:                       # start moving as the reference does
+            first = int(np.argmax(valid))
+            self.seed(ref[first], ref_qvel[first])
+        out_q = np.empty((n, self.nq))
+        out_j = np.empty((n, len(JOINTS), 3))
+        success = np.zeros(n, dtype=bool)
+        errors = np.zeros(n)
+        reasons, contacts = [], []
+        residuals = np.zeros((n, 6))
+        resets = 0
+        committed = self._committed if commit == 0 else None
+        prev_ref = prev if prev is not None else ref[0]
+        for k in range(n):
+            if cfg.feedforward:
+                hinge_ff, extra = self._feedforward(ref[k], ref_qvel[k], ref_qacc[k])
+            else:
+                hinge_ff, extra = np.zeros(self.nv - 6), np.zeros(6)
+            for s in range(1, cfg.substeps + 1):
+                alpha = s / cfg.substeps
+                d.ctrl[:] = np.clip((1 - alpha) * prev_ref[7:] + alpha * ref[k, 7:], self.ctrl_lo, self.ctrl_hi)
+                res = self._residual(ref[k], ref_qvel[k], extra)
+                d.qfrc_applied[:6] = res
+                d.qfrc_applied[6:] = hinge_ff
+                residuals[k] += res / cfg.substeps
+                mj.mj_step(m, d)
+            prev_ref = ref[k]
+            sites = self._sites(d)
+            ok_state = np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and \
+                d.warning[mj.mjtWarning.mjWARN_BADQACC].number == 0
+            rd = self.ref_data
+            rd.qpos[:] = ref[k]
+            mj.mj_kinematics(self.ref_model, rd)
+            ref_sites = self._sites(rd)
+            err = float(np.linalg.norm(sites - ref_sites, axis=1).mean()) if ok_state else np.inf
+            reason = 'ok'
+            if not valid[k]:
+                reason = 'invalid_reference'
+            elif not ok_state:
+                reason = 'unstable'
+            elif err > cfg.fail_error:
+                reason = 'tracking_error'
+            elif d.qpos[2] < cfg.fall_height * ref[k, 2]:
+                reason = 'fall'
+            if reason in ('unstable', 'tracking_error', 'fall'):
+                d.warning[mj.mjtWarning.mjWARN_BADQACC].number = 0
+                self.seed_state_from(ref[k], ref_qvel[k])
+                resets += 1
+                sites = ref_sites
+                err = float(np.linalg.norm(self._sites(d) - ref_sites, axis=1).mean())
+            out_q[k] = d.qpos
+            out_j[k] = sites if reason != 'unstable' else ref_sites
+            errors[k] = err if np.isfinite(err) else -1.0
+            success[k] = reason == 'ok'
+            reasons.append(reason)
+            contacts.append(self.contacts())
+            if k + 1 == commit:
+                committed = self._get_state()
+        self._committed = committed
+        self.total_resets += resets if commit else 0
+        return TrackResult(out_q, out_j, success, errors, reasons, contacts, resets, residuals)
+
+    def seed_state_from(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Re-seed the simulation (not the committed state) from a reference frame, lifted so
+        that nothing starts inside the floor (a penetrating start explodes the contacts)."""
+        mj, d = self._mj, self.data
+        mj.mj_resetData(self.model, d)
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        d.ctrl[:] = np.clip(qpos[7:], self.ctrl_lo, self.ctrl_hi)
+        mj.mj_kinematics(self.model, d)
+        low = self._lowest_point()
+        if low < 0.0:
+            d.qpos[2] += -low + 1e-3
+        mj.mj_forward(self.model, d)
