@@ -1,0 +1,100 @@
+"""Physics tracker: standing, walking, floating references, bad references, streaming."""
+
+import numpy as np
+import pytest
+
+from physguide_physics import metrics
+from physguide_physics.humanoid import BodyDims, build_humanoid
+from physguide_physics.mocap.bvh import read_bvh
+from physguide_physics.mocap.rigs import resample, to_canonical
+from physguide_physics.retarget import Retargeter
+from physguide_physics.tracker import Tracker
+
+pytest.importorskip('mujoco')
+
+
+@pytest.fixture(scope='module')
+def standing():
+    hum = build_humanoid(BodyDims.standard(1.75))
+    return hum, Tracker(hum)
+
+
+def _lowest(tracker, qpos):
+    out = []
+    for q in qpos:
+        tracker.data.qpos[:] = q
+        tracker._mj.mj_kinematics(tracker.model, tracker.data)
+        out.append(tracker._lowest_point())
+    return np.array(out)
+
+
+def test_standing_still_for_ten_seconds(standing):
+    hum, tr = standing
+    ref = np.tile(hum.rest_qpos(), (300, 1))
+    res = tr.simulate(ref, commit=300)
+    assert res.success.all()
+    assert np.abs(res.qpos[:, 2] - hum.standing_height).max() < 0.02
+    feet = [c for c in res.contacts[-1] if c.in_contact]
+    assert {c.body for c in feet} >= {'left_ankle', 'right_ankle'}
+    total = sum(c.normal_force for c in feet)
+    assert total == pytest.approx(hum.dims.mass * 9.81, rel=0.15)     # the feet carry the body
+    assert all(c.normal[2] > 0.9 for c in feet)                        # normals point up
+
+
+def test_floating_reference_ends_on_the_floor(standing):
+    hum, tr = standing
+    tr._committed = None
+    ref = np.tile(hum.rest_qpos(), (90, 1))
+    ref[:, 2] += 0.10
+    res = tr.simulate(ref, commit=0)
+    lowest = _lowest(tr, res.qpos[30:])
+    in_contact = np.array([any(c.in_contact for c in cs) for cs in res.contacts[30:]])
+    assert in_contact.all()
+    assert metrics.max_penetration(lowest) <= 5.0
+    assert metrics.floating(lowest, in_contact) <= 10.0
+
+
+def test_bad_references_are_reported_not_raised(standing):
+    hum, tr = standing
+    tr._committed = None
+    ref = np.tile(hum.rest_qpos(), (30, 1))
+    ref[10] = np.nan
+    ref[20, 7:] += 3.0                    # a 3 rad jump in one frame: absurd speed
+    res = tr.simulate(ref, commit=0)
+    assert res.reasons[10] == 'invalid_reference' and res.reasons[20] == 'invalid_reference'
+    assert not res.success[10] and not res.success[20]
+    assert res.success[:10].all() and res.success[11:20].all()
+    assert np.all(np.isfinite(res.qpos)) and np.all(np.isfinite(res.joints))
+    with pytest.raises(ValueError, match='reference must be'):
+        tr.simulate(np.zeros((3, 5)))
+
+
+def test_resimulation_is_deterministic_and_commits(standing):
+    hum, tr = standing
+    tr._committed = None
+    ref = np.tile(hum.rest_qpos(), (20, 1))
+    ref[:, 7] = np.linspace(0, 0.5, 20)       # raise the left leg sideways
+    tr.simulate(ref[:1], commit=1)
+    a = tr.simulate(ref[1:], commit=0)
+    b = tr.simulate(ref[1:], commit=0)
+    np.testing.assert_array_equal(a.qpos, b.qpos)
+    c = tr.simulate(ref[1:6], commit=5)
+    np.testing.assert_array_equal(c.qpos, a.qpos[:5])
+    d = tr.simulate(ref[6:], commit=0)        # continues from the committed frame 5 ...
+    e = tr.simulate(ref[6:], commit=0)
+    np.testing.assert_array_equal(d.qpos, e.qpos)
+    # ... close to the one-shot run (the reference's finite differences differ at window edges)
+    assert np.abs(d.qpos[0, :3] - a.qpos[5, :3]).max() < 0.01
+
+
+def test_walking_clip_from_the_test_split(mocap_dir):
+    canon = to_canonical(read_bvh(mocap_dir / 'cmu_iclone' / 'All_BVH' / 'subjects' / '007' / '007_03.bvh'))
+    pos = resample(canon.positions, canon.fps, 30.0)
+    hum = build_humanoid(BodyDims.fit(pos, canon.height_m))
+    ref = Retargeter(hum).retarget(pos, 30.0).qpos
+    res = Tracker(hum).simulate(ref, commit=len(ref))
+    assert res.success.mean() >= 0.9, f'success {res.success.mean():.2f}'
+    assert np.all(np.isfinite(res.qpos))
+    stance = np.array([any(c.in_contact for c in cs if 'ankle' in c.body or 'foot' in c.body)
+                       for cs in res.contacts])
+    assert stance.mean() > 0.8
