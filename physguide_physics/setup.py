@@ -17,5 +17,9 @@ setup(
     description='Humanoid model, MuJoCo tracking, contacts, mocap import and retargeting.',
     license='Apache-2.0',
     tests_require=['pytest'],
-    entry_points={'console_scripts': []},
+    entry_points={
+        'console_scripts': [
+            'physics_tracker = physguide_physics.nodes.tracker_node:main',
+        ],
+    },
 )

@@ -13,6 +13,9 @@ graph:
       executable: keypoints_check
       package: physguide_perception
       remappings: {}
+    - name: physics_tracker
+      executable: physics_tracker
+      package: physguide_physics
 
 keypoints_check:
   ros__parameters:
@@ -20,3 +23,16 @@ keypoints_check:
     min_keypoints: 6        # fewer seen keypoints: status low_confidence
     reliable: true          # false for best-effort (sensor-data) keypoint publishers
     qos_depth: 100
+
+physics_tracker:
+  ros__parameters:
+    body: ""                # bodies/<id>.json from physguide data build; empty: standard body
+    height: 1.75            # standard body's height (m)
+    mass: 0.0               # kg; 0: BMI 22
+    fps: 30.0
+    substeps: 8             # 240 Hz simulation
+    residual_force: 0.3     # residual root force bound x body weight (< 1: cannot float)
+    residual_torque: 0.1    # residual root torque bound x body weight x height
+    fail_error: 0.25        # m, mean joint distance at which a frame fails
+    frame_id: world
+    publish_tf: true

@@ -98,6 +98,9 @@ COCO17_SITES = ('nose', 'left_eye', 'right_eye', 'left_ear', 'right_ear',
                 'left_shoulder', 'right_shoulder', 'left_elbow', 'right_elbow', 'left_wrist',
                 'right_wrist', 'left_hip', 'right_hip', 'left_knee', 'right_knee', 'left_ankle', 'right_ankle')
 
+#: (joint, parent) index pairs of the canonical skeleton, for drawing it.
+PARENTS_OF_SITES = tuple((j, p) for j, p in enumerate(PARENTS) if p >= 0)
+
 #: Bodies that can touch the floor, watched for contacts (feet at least).
 CONTACT_BODIES = ('left_ankle', 'right_ankle', 'left_foot', 'right_foot', 'left_knee', 'right_knee',
                   'left_wrist', 'right_wrist', 'pelvis')

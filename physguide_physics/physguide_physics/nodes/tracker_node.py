@@ -1,0 +1,192 @@
+"""physics_tracker: the MuJoCo character that follows reference motions, as a ROS 2 node.
+
+Service ``track_motion`` (physguide_msgs/TrackMotion): simulate the uncommitted window from
+the committed state; with ``commit_frames`` = k > 0 the first k frames are committed and
+published: ``joint_states`` (sensor_msgs/JointState, URDF joint names), ``contacts``
+(physguide_msgs/ContactArray), ``tracking_status`` (physguide_msgs/TrackingStatus), ``markers``
+(visualization_msgs/MarkerArray) and, when tf2_ros is importable, the world -> pelvis
+transform. ``robot_description`` (std_msgs/String, latched) carries the URDF.
+Service ``reset`` (std_srvs/Trigger) forgets the committed state.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from pathlib import Path
+
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from visualization_msgs.msg import MarkerArray
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header, String
+from std_srvs.srv import Trigger
+
+from physguide_msgs.msg import ContactArray, TrackingStatus
+from physguide_msgs.srv import TrackMotion
+
+from ..conversions import contact_array, joint_state, reference_from_request, skeleton_markers
+from ..humanoid import BodyDims, build_humanoid
+from ..skeleton import JOINTS
+from ..tracker import Tracker, TrackerConfig
+
+
+def _load_body(path: str, height: float, mass: float) -> BodyDims:
+    if not path:
+        return BodyDims.standard(height, mass if mass > 0 else None)
+    data = json.loads(Path(path).read_text())
+    return BodyDims(float(data['height']), float(data['mass']),
+                    {k: np.asarray(v, float) for k, v in data['offsets'].items()})
+
+
+class TrackerNode(Node):
+
+    def __init__(self, *, node_name: str = 'physics_tracker', **kwargs):
+        super().__init__(node_name, **kwargs)
+        d = self.declare_parameter
+        ro = dict(read_only=True)
+        d('body', '', ParameterDescriptor(
+            description='body JSON written by physguide data build (bodies/<id>.json); empty: a standard '
+                        'body of the given height and mass', **ro))
+        d('height', 1.75, ParameterDescriptor(description='standing height (m) of the standard body',
+                                             floating_point_range=[FloatingPointRange(from_value=0.5, to_value=2.6)],
+                                             **ro))
+        d('mass', 0.0, ParameterDescriptor(description='body mass (kg); 0: from height at BMI 22', **ro))
+        defaults = TrackerConfig()
+        d('fps', defaults.fps, ParameterDescriptor(description='reference frame rate (Hz)', **ro))
+        d('substeps', defaults.substeps, ParameterDescriptor(description='MuJoCo steps per frame', **ro))
+        d('residual_force', defaults.residual_force, ParameterDescriptor(
+            description='bound of the residual root force, times body weight (< 1: cannot float)', **ro))
+        d('residual_torque', defaults.residual_torque, ParameterDescriptor(
+            description='bound of the residual root torque, times body weight times height', **ro))
+        d('fail_error', defaults.fail_error, ParameterDescriptor(
+            description='mean joint distance (m) above which a frame fails and the character is re-seeded',
+            **ro))
+        d('frame_id', 'world', ParameterDescriptor(description='world frame of the outputs', **ro))
+        d('publish_tf', True, ParameterDescriptor(description='publish world -> pelvis on /tf when tf2_ros '
+                                                              'is installed'))
+        gp = self.get_parameter
+        dims = _load_body(gp('body').value, float(gp('height').value), float(gp('mass').value))
+        self.humanoid = build_humanoid(dims)
+        cfg = TrackerConfig(fps=float(gp('fps').value), substeps=int(gp('substeps').value),
+                            residual_force=float(gp('residual_force').value),
+                            residual_torque=float(gp('residual_torque').value),
+                            fail_error=float(gp('fail_error').value))
+        self.tracker = Tracker(self.humanoid, cfg)
+        self.frame_id = gp('frame_id').value
+        self._lock = threading.Lock()
+        self._last_q = None
+        self.resets = 0
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_publisher(String, 'robot_description', latched).publish(String(data=self.humanoid.urdf))
+        self._joints = self.create_publisher(JointState, 'joint_states', 100)
+        self._contacts = self.create_publisher(ContactArray, 'contacts', 100)
+        self._status = self.create_publisher(TrackingStatus, 'tracking_status', 100)
+        self._markers = self.create_publisher(MarkerArray, 'markers', 10)
+        self._tf = None
+        if gp('publish_tf').value:
+            try:
+                from tf2_ros import TransformBroadcaster
+                self._tf = TransformBroadcaster(self)
+            except ImportError:
+                self.get_logger().info('tf2_ros is not installed: no /tf (joint_states and markers are published)')
+        self.create_service(TrackMotion, 'track_motion', self._on_track)
+        self.create_service(Trigger, 'reset', self._on_reset)
+        self.get_logger().info(f'humanoid {dims.height:.2f} m, {dims.mass:.1f} kg, '
+                               f'{len(self.humanoid.hinges)} hinges; {cfg.fps * cfg.substeps:.0f} Hz simulation')
+
+    def _on_reset(self, _req, resp):
+        with self._lock:
+            self.tracker._committed = None
+            self._last_q = None
+        resp.success, resp.message = True, 'committed state cleared'
+        return resp
+
+    def _on_track(self, req, resp):
+        names = self.humanoid.qpos_names()
+        ref, why = reference_from_request(req, names)
+        if ref is None:
+            resp.accepted, resp.message = False, why
+            self.get_logger().warning(f'track_motion rejected: {why}', throttle_duration_sec=1.0)
+            return resp
+        frame = req.frame_id or self.frame_id
+        with self._lock:
+            try:
+                res = self.tracker.simulate(ref, commit=int(req.commit_frames))
+            except ValueError as err:          # e.g. a window with no finite frame at all
+                resp.accepted, resp.message = False, str(err)
+                return resp
+            n = len(ref)
+            resp.accepted = True
+            resp.message = 'ok'
+            resp.tracked_qpos = res.qpos.ravel().tolist()
+            resp.joint_names = list(JOINTS)
+            resp.tracked_joint_positions = res.joints.ravel().tolist()
+            resp.success = [bool(s) for s in res.success]
+            for k in range(n):
+                resp.contacts.append(contact_array(Header(stamp=req.frame_stamps[k], frame_id=frame),
+                                                   res.contacts[k]))
+            if req.commit_frames:
+                self._publish(req, res, int(req.commit_frames), frame)
+        return resp
+
+    def _publish(self, req, res, k: int, frame: str) -> None:
+        fps = self.tracker.config.fps
+        hinges = self.humanoid.hinges
+        for i in range(k):
+            header = Header(stamp=req.frame_stamps[i], frame_id=frame)
+            q = res.qpos[i]
+            prev = self._last_q if self._last_q is not None else q
+            vel = (q[7:] - prev[7:]) * fps
+            self._joints.publish(joint_state(header, hinges, q[7:], vel))
+            self._contacts.publish(contact_array(header, res.contacts[i]))
+            status = TrackingStatus()
+            status.header = header
+            status.success = bool(res.success[i])
+            status.tracking_error = float(res.error[i])
+            if res.reasons[i] in ('tracking_error', 'fall', 'unstable'):
+                self.resets += 1
+            status.resets = self.resets
+            status.reason = res.reasons[i]
+            self._status.publish(status)
+            self._last_q = q
+            if self._tf is not None:
+                self._tf.sendTransform(_root_transform(header, q))
+        last = Header(stamp=req.frame_stamps[k - 1], frame_id=frame)
+        self._markers.publish(skeleton_markers(last, res.joints[k - 1], res.contacts[k - 1]))
+
+
+def _root_transform(header, q):
+    from geometry_msgs.msg import TransformStamped
+    t = TransformStamped()
+    t.header = header
+    t.child_frame_id = 'pelvis'
+    t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = (float(v) for v in q[:3])
+    t.transform.rotation.w, t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z = \
+        (float(v) for v in q[3:7])
+    return t
+
+
+def main(args=None) -> int:
+    import sys
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    try:
+        with rclpy.init(args=args):
+            try:
+                node = TrackerNode()
+            except Exception as err:  # noqa: BLE001 - one line, no traceback
+                print(f'physics_tracker: failed to start: {err}', file=sys.stderr, flush=True)
+                return 1
+            rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,82 @@
+"""physics_tracker over real DDS: track_motion answered from another process, outputs published."""
+
+import json
+import subprocess
+import sys
+
+from helpers import start_physguide, stop, wait_for_nodes
+
+CLIENT = r'''
+import json, sys, time
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from physguide_msgs.srv import TrackMotion
+from sensor_msgs.msg import JointState
+from physguide_msgs.msg import ContactArray, TrackingStatus
+from physguide_physics.humanoid import BodyDims, build_humanoid
+
+hum = build_humanoid(BodyDims.standard(1.75))
+rclpy.init()
+node = rclpy.create_node('tracker_client')
+got = {'joint_states': [], 'contacts': [], 'tracking_status': []}
+node.create_subscription(JointState, 'joint_states', got['joint_states'].append, 100)
+node.create_subscription(ContactArray, 'contacts', got['contacts'].append, 100)
+node.create_subscription(TrackingStatus, 'tracking_status', got['tracking_status'].append, 100)
+cli = node.create_client(TrackMotion, 'track_motion')
+assert cli.wait_for_service(timeout_sec=30), 'no track_motion service'
+time.sleep(0.5)
+
+def call(req):
+    fut = cli.call_async(req)
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=60)
+    return fut.result()
+
+n = 12
+req = TrackMotion.Request()
+req.frame_stamps = [Time(sec=50, nanosec=i * 33_333_333) for i in range(n)]
+req.qpos_names = hum.qpos_names()
+req.reference_qpos = np.tile(hum.rest_qpos(), (n, 1)).ravel().tolist()
+req.commit_frames = 5
+ok = call(req)
+bad = TrackMotion.Request()
+bad.frame_stamps = req.frame_stamps[:3]
+bad.qpos_names = req.qpos_names
+bad.reference_qpos = req.reference_qpos[:10]
+rejected = call(bad)
+deadline = time.monotonic() + 10
+while time.monotonic() < deadline and len(got['joint_states']) < 5:
+    rclpy.spin_once(node, timeout_sec=0.1)
+print(json.dumps({
+    'accepted': ok.accepted, 'success': list(ok.success), 'nq': len(ok.tracked_qpos) // n,
+    'joints': len(ok.tracked_joint_positions), 'names': list(ok.joint_names), 'contacts': len(ok.contacts),
+    'feet': [c.body_name for c in ok.contacts[-1].contacts if c.in_contact],
+    'rejected': rejected.accepted, 'why': rejected.message,
+    'js_stamps': [m.header.stamp.nanosec for m in got['joint_states']],
+    'js_names': list(got['joint_states'][0].name) if got['joint_states'] else [],
+    'status': [m.reason for m in got['tracking_status']], 'contact_msgs': len(got['contacts']),
+    'finite': bool(np.all(np.isfinite(ok.tracked_qpos))),
+}))
+'''
+
+
+def test_track_motion_from_another_process(tmp_path):
+    cfg = tmp_path / 'g.yaml'
+    cfg.write_text('graph:\n  nodes:\n    - {name: physics_tracker, executable: physics_tracker}\n'
+                   'physics_tracker:\n  ros__parameters:\n    publish_tf: false\n')
+    graph = start_physguide('run', '-c', str(cfg))
+    try:
+        wait_for_nodes('physics_tracker')
+        res = subprocess.run([sys.executable, '-c', CLIENT], capture_output=True, text=True, timeout=120)
+    finally:
+        code, _, err = stop(graph)
+    assert res.returncode == 0, res.stderr[-3000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out['accepted'] and all(out['success']) and out['finite']
+    assert out['nq'] == 7 + len(out['js_names']) and out['joints'] == 12 * 24 * 3 and len(out['names']) == 24
+    assert out['contacts'] == 12 and {'left_ankle', 'right_ankle'} <= set(out['feet'])
+    assert not out['rejected'] and 'reference_qpos has 10 values' in out['why']
+    assert out['js_stamps'] == [i * 33_333_333 for i in range(5)]       # the committed frames, in order
+    assert out['js_names'][0] == 'left_hip_x'
+    assert out['status'] == ['ok'] * 5 and out['contact_msgs'] == 5
+    assert code == 0, err
