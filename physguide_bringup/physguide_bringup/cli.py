@@ -8,6 +8,7 @@
     physguide data synth --clip <id> --out <bag>
     physguide data show <clip>
     physguide bench dds [--json out.json]
+    physguide bench tracker [--json out.json]
     physguide demo [--out DIR]
 
 Every subcommand has ``--help``. ROS processes started from here use the
@@ -168,6 +169,23 @@ def cmd_data_show(args) -> int:
 
 # --- bench -----------------------------------------------------------------------
 
+def cmd_bench_tracker(args) -> int:
+    import json
+
+    from physguide_physics.bench_tracker import CONDITIONS, format_table, run
+    conds = args.conditions or list(CONDITIONS)
+    try:
+        result = run(args.data, conds, clips=args.clips, progress=not args.no_progress)
+    except (FileNotFoundError, ValueError) as err:
+        return _err('physguide bench tracker', str(err))
+    print(format_table(result))
+    if args.json:
+        with open(args.json, 'w') as f:
+            json.dump(result, f, indent=1)
+        print(f'wrote {args.json}')
+    return 0
+
+
 def cmd_bench_dds(args) -> int:
     from .bench_dds import run_bench
     return run_bench(count=args.count, rate=args.rate, json_path=args.json)
@@ -251,6 +269,25 @@ def build_parser() -> argparse.ArgumentParser:
     dds.add_argument('--rate', type=float, default=30.0, help='publish rate in Hz (default 30)')
     dds.add_argument('--json', help='also write the figures to this JSON file')
     dds.set_defaults(func=cmd_bench_dds)
+
+    bt = besub.add_parser('tracker', help='physics tracker on the test split: clean and perturbed references',
+                          description='Track every test-split clip of a built data set with clean references '
+                                      'and with references perturbed as a kinematic estimator errs; print '
+                                      'success, tracking error and physical plausibility for the reference and '
+                                      'the simulated motion, and the speed. Run physguide data build first.',
+                          epilog='JSON keys: clips (ids); config (TrackerConfig fields); conditions.<name>: '
+                                 'frames, reference.{success, tracking_error_mm, foot_skating_mm, '
+                                 'penetration_mm, max_penetration_mm, floating_mm}, simulated.{same keys}; '
+                                 'speed: simulated_seconds_per_wall_second, tracker_over_raw_mj_step, mj_steps, '
+                                 'tracker_wall_s, raw_mj_step_wall_s. Lengths in mm; tracking error against '
+                                 'the clean reference; skating in mm per frame while in contact.')
+    bt.add_argument('--data', default='build/data', help='built data set (default build/data)')
+    bt.add_argument('--json', help='also write the figures to this JSON file')
+    bt.add_argument('--conditions', nargs='+', help='subset of: clean angle_noise jitter height+5 height-5 '
+                    'height+10 height-10 foot_sliding')
+    bt.add_argument('--clips', nargs='+', help='only test clips whose id contains one of these')
+    bt.add_argument('--no-progress', action='store_true')
+    bt.set_defaults(func=cmd_bench_tracker)
 
     dsub = _group(sub, 'data', 'motion capture data: build the data set, synthetic bags, pictures',
                   'Build the retargeted data set from BVH / ASF-AMC files, write synthetic observation bags, '
