@@ -30,6 +30,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import math
+
 import numpy as np
 
 from .humanoid import CONTACT_BODIES, Humanoid
@@ -130,6 +132,13 @@ class Tracker:
         self.total_resets = 0
         self._jacp = np.zeros((3, self.nv))
         self._jacr = np.zeros((3, self.nv))
+        # residual PD constants (see _residual)
+        inertia = self.mass * self.height ** 2 / 12.0
+        self._kp_lin, self._kd_lin = self.mass * config.root_kp, self.mass * config.root_kd
+        self._kp_rot, self._kd_rot = inertia * config.rot_kp, inertia * config.rot_kd
+        self._fmax = config.residual_force * self.mass * G
+        self._tmax = config.residual_torque * self.mass * G * self.height
+        self._err = np.zeros(3)
 
     def _tune_servos(self) -> np.ndarray:
         """Servo gains from the joint-space inertia at the rest pose (critically damped at
@@ -272,25 +281,28 @@ class Tracker:
                 out.append((np.array(c.pos), body))
         return out
 
-    def _residual(self, q_ref, v_ref, extra: np.ndarray) -> np.ndarray:
-        """Residual root wrench (world force, body-frame torque as the free joint's dofs), bounded."""
-        mj, d, cfg = self._mj, self.data, self.config
-        m, h = self.mass, self.height
-        dp = q_ref[:3] - d.qpos[:3]
-        dv = v_ref[:3] - d.qvel[:3]
-        force = m * (cfg.root_kp * dp + cfg.root_kd * dv) + extra[:3]
-        err = np.zeros(3)
-        mj.mju_subQuat(err, q_ref[3:7], d.qpos[3:7])      # in the body frame, like the free joint's dofs
-        inertia = m * h * h / 12.0
-        torque = inertia * (cfg.rot_kp * err + cfg.rot_kd * (v_ref[3:6] - d.qvel[3:6])) + extra[3:]
-        fmax = cfg.residual_force * m * G
-        tmax = cfg.residual_torque * m * G * h
-        fn, tn = np.linalg.norm(force), np.linalg.norm(torque)
-        if fn > fmax:
-            force *= fmax / fn
-        if tn > tmax:
-            torque *= tmax / tn
-        return np.concatenate([force, torque])
+    def _residual(self, q_ref, v_ref, extra: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Residual root wrench (world force, body-frame torque as the free joint's dofs), bounded;
+        written into ``out`` (6,). Called every substep, so kept free of temporaries."""
+        d, cfg = self.data, self.config
+        q, v = d.qpos, d.qvel
+        f = out[:3]
+        np.subtract(q_ref[:3], q[:3], out=f)
+        f *= self._kp_lin
+        f += self._kd_lin * (v_ref[:3] - v[:3])
+        f += extra[:3]
+        self._mj.mju_subQuat(self._err, q_ref[3:7], q[3:7])   # body frame, like the free joint's dofs
+        t = out[3:]
+        np.multiply(self._err, self._kp_rot, out=t)
+        t += self._kd_rot * (v_ref[3:6] - v[3:6])
+        t += extra[3:]
+        fn = math.sqrt(f @ f)
+        if fn > self._fmax:
+            f *= self._fmax / fn
+        tn = math.sqrt(t @ t)
+        if tn > self._tmax:
+            t *= self._tmax / tn
+        return out
 
     # --- contacts ---------------------------------------------------------------------------------
     def contacts(self) -> list:
@@ -360,19 +372,23 @@ class Tracker:
         resets = 0
         committed = self._committed if commit == 0 else None
         prev_ref = prev if prev is not None else ref[0]
+        res = np.zeros(6)
         for k in range(n):
             if cfg.feedforward:
                 hinge_ff, extra = self._feedforward(ref[k], ref_qvel[k], ref_qacc[k])
             else:
                 hinge_ff, extra = np.zeros(self.nv - 6), np.zeros(6)
+            d.qfrc_applied[6:] = hinge_ff
+            # servo targets move linearly from the previous frame's reference to this one's
+            c0 = np.clip(prev_ref[7:], self.ctrl_lo, self.ctrl_hi)
+            dc = (np.clip(ref[k, 7:], self.ctrl_lo, self.ctrl_hi) - c0) / cfg.substeps
+            qr, vr = ref[k], ref_qvel[k]
             for s in range(1, cfg.substeps + 1):
-                alpha = s / cfg.substeps
-                d.ctrl[:] = np.clip((1 - alpha) * prev_ref[7:] + alpha * ref[k, 7:], self.ctrl_lo, self.ctrl_hi)
-                res = self._residual(ref[k], ref_qvel[k], extra)
-                d.qfrc_applied[:6] = res
-                d.qfrc_applied[6:] = hinge_ff
-                residuals[k] += res / cfg.substeps
+                np.add(c0, s * dc, out=d.ctrl)
+                d.qfrc_applied[:6] = self._residual(qr, vr, extra, res)
+                residuals[k] += res
                 mj.mj_step(m, d)
+            residuals[k] /= cfg.substeps
             prev_ref = ref[k]
             sites = self._sites(d)
             ok_state = np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and \
