@@ -30,7 +30,7 @@ physics_tracker:
     height: 1.75            # standard body's height (m)
     mass: 0.0               # kg; 0: BMI 22
     fps: 30.0
-    substeps: 8             # 240 Hz simulation
+    substeps: 16            # 480 Hz simulation
     residual_force: 0.3     # residual root force bound x body weight (< 1: cannot float)
     residual_torque: 0.1    # residual root torque bound x body weight x height
     fail_error: 0.25        # m, mean joint distance at which a frame fails

@@ -12,7 +12,8 @@ Per condition, for the reference and for the simulated motion: success rate, tra
 (mean joint distance to the clean motion, mm), foot skating (mm/frame, feet in contact:
 labels for the reference, simulated contacts for the simulation), ground penetration (mm,
 mean over frames below the floor) and its maximum, floating (mm, lowest point while in
-contact). Speed: simulated seconds per wall second, and the tracker's wall time over the
+contact); each is a frame-weighted mean over the clips, except the maximum penetration, which
+is the deepest over all clips. Speed: simulated seconds per wall second, and the tracker's wall time over the
 wall time of raw ``mj_step`` for the same number of steps, on the same model.
 All seeded (seed 0); run it with one BLAS thread (``make bench`` does) for one-core figures.
 """
@@ -134,7 +135,9 @@ def run(data_dir: str | Path, conditions=CONDITIONS, clips: list[str] | None = N
         row = {'frames': total}
         for side in ('reference', 'simulated'):
             keys = a[side][0][1].keys()
-            row[side] = {k: round(sum(w * m[k] for w, m in a[side]) / total, 4) for k in keys}
+            # frame-weighted means over clips, except the maximum, which is the maximum
+            row[side] = {k: round(max(m[k] for _, m in a[side]) if k.startswith('max_')
+                                  else sum(w * m[k] for w, m in a[side]) / total, 4) for k in keys}
         result['conditions'][cond] = row
     sim_seconds = steps / (config.fps * config.substeps)
     result['speed'] = {'simulated_seconds_per_wall_second': round(sim_seconds / wall_track, 2),

@@ -86,6 +86,7 @@ _TEMPLATE = {
     'left_elbow': (0.0, 0.0, -0.186), 'left_wrist': (0.0, 0.0, -0.146), 'left_hand': (0.0, 0.0, -0.065),
 }
 ANKLE_HEIGHT, TOE_HEIGHT = 0.039, 0.012    # fractions of height, Winter (2009)
+FOOT_ARMATURE = 0.04                        # kg m^2 per 70 kg on ankle and toe hinges (others 0.01)
 HEEL_BACK = 0.04                            # heel behind the ankle, fraction of height
 
 #: COCO-17 face sites on the head body, offsets from the head joint (fractions of height).
@@ -402,7 +403,12 @@ def build_humanoid(dims: BodyDims, name: str = 'physguide_humanoid', floor: bool
         if i == 0:
             ET.SubElement(body, 'freejoint', name='root')
         for hname, axis, lo, hi in hinges_of(j):
-            ET.SubElement(body, 'joint', name=hname, axis=_fmt(axis), range=f'{lo:g} {hi:g}')
+            attrs = {}
+            if _left(j) in ('left_ankle', 'left_foot'):
+                # the light feet carry the body: more reflected inertia on their hinges keeps the
+                # stiff ankle servos from flicking a foot into the floor at heel strike
+                attrs['armature'] = f'{FOOT_ARMATURE * m_body / 70:.4g}'
+            ET.SubElement(body, 'joint', name=hname, axis=_fmt(axis), range=f'{lo:g} {hi:g}', **attrs)
             strength = STRENGTH[_left(j)] * m_body
             hinges.append(hname)
             ctrl.append(strength)

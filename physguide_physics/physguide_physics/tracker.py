@@ -1,7 +1,7 @@
 """Physics tracker: the simulated humanoid follows a reference motion (ROS-free).
 
 Controller (model-based, per frame of the reference at ``fps``, simulated with ``substeps``
-MuJoCo steps per frame, 240 Hz by default, real gravity and floor contact):
+MuJoCo steps per frame, 480 Hz by default, real gravity and floor contact):
 
 * position servos on every hinge toward the reference angles, interpolated over the substeps;
 * inverse-dynamics feed-forward: ``mj_inverse`` on the reference (contacts off) gives the
@@ -45,7 +45,7 @@ class TrackerConfig:
     """Settings of the tracker (defaults are what the benchmark measures)."""
 
     fps: float = 30.0                 #: reference frame rate
-    substeps: int = 8                 #: MuJoCo steps per frame (8 at 30 fps: 240 Hz)
+    substeps: int = 16                #: MuJoCo steps per frame (16 at 30 fps: 480 Hz)
     residual_force: float = 0.3       #: residual root force bound, times body weight (< 1: no floating)
     residual_torque: float = 0.1      #: residual root torque bound, times body weight times height
     root_kp: float = 400.0            #: residual PD on root position (1/s^2, times mass)
