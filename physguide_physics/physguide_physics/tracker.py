@@ -126,12 +126,10 @@ class Tracker:
         self.kv = self._tune_servos()
         self.ctrl_lo = m.actuator_ctrlrange[:, 0].copy()
         self.ctrl_hi = m.actuator_ctrlrange[:, 1].copy()
-        self.torque_limit = np.asarray(humanoid.ctrl_limit)
         self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._committed = None
         self.total_resets = 0
         self._jacp = np.zeros((3, self.nv))
-        self._jacr = np.zeros((3, self.nv))
         # residual PD constants (see _residual)
         inertia = self.mass * self.height ** 2 / 12.0
         self._kp_lin, self._kd_lin = self.mass * config.root_kp, self.mass * config.root_kd
