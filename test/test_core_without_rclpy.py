@@ -4,6 +4,7 @@ from helpers import run_python
 
 CORE_MODULES = [
     'physguide_perception.keypoints',
+    'physguide_perception.diffusion',
     'physguide_physics.skeleton',
     'physguide_physics.rotations',
     'physguide_physics.datadir',
