@@ -31,6 +31,13 @@ def _err(prog: str, msg: str, code: int = 1) -> int:
     return code
 
 
+def _write_json(path: str, obj, label: str) -> None:
+    import json
+    with open(path, 'w') as f:
+        json.dump(obj, f, indent=1)
+    print(f'{label}: {path}')
+
+
 def _parse_override(text: str) -> tuple[str, object]:
     key, sep, value = text.partition('=')
     if not sep:
@@ -120,8 +127,6 @@ def _default_mocap() -> str | None:
 
 
 def cmd_data_build(args) -> int:
-    import json
-
     from physguide_physics.dataset import build, format_report
     from physguide_physics.mocap.clip import MocapError
     mocap = args.mocap or _default_mocap()
@@ -134,9 +139,7 @@ def cmd_data_build(args) -> int:
         return _err('physguide data build', str(err))
     print(format_report(report))
     if args.json:
-        with open(args.json, 'w') as f:
-            json.dump(report, f, indent=1)
-        print(f'report: {args.json}')
+        _write_json(args.json, report, 'report')
     print(f'data set: {args.out} (index.json, clips/, bodies/)')
     return 1 if report['failed'] and not report['clips'] else 0
 
@@ -170,8 +173,6 @@ def cmd_data_show(args) -> int:
 # --- bench -----------------------------------------------------------------------
 
 def cmd_bench_tracker(args) -> int:
-    import json
-
     from physguide_physics.bench_tracker import CONDITIONS, format_table, run
     conds = args.conditions or list(CONDITIONS)
     try:
@@ -180,9 +181,7 @@ def cmd_bench_tracker(args) -> int:
         return _err('physguide bench tracker', str(err))
     print(format_table(result))
     if args.json:
-        with open(args.json, 'w') as f:
-            json.dump(result, f, indent=1)
-        print(f'wrote {args.json}')
+        _write_json(args.json, result, 'wrote')
     return 0
 
 

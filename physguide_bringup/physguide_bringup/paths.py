@@ -31,9 +31,3 @@ def config_file(name: str) -> Path:
     """Path of a shipped file in ``config/``, for example ``graph.yaml``."""
     return package_share() / 'config' / name
 
-
-def repo_root() -> Path | None:
-    """The checkout's root when running from one (it holds physguide_msgs/), else None."""
-    root = _SOURCE_ROOT.parent
-    return root if (root / 'physguide_msgs').is_dir() else None
-

@@ -124,7 +124,7 @@ def node_command(graph: GraphConfig, name: str, params_dir: Path) -> list[str]:
     """The command line that runs node ``name`` of ``graph`` in its own process."""
     entry = graph.node(name)
     params = params_dir / f'{name}.yaml'
-    params.write_text(yaml.safe_dump({'/**': {'ros__parameters': dict(entry.parameters)}}))
+    params.write_text(yaml.safe_dump(graph.params_file_dict(name)))
     args = [sys.executable, '-m', 'physguide_bringup.node_launcher', entry.executable,
             '--ros-args', '-r', f'__node:={name}']
     if graph.namespace.strip('/'):

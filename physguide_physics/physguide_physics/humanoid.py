@@ -85,7 +85,7 @@ _TEMPLATE = {
     'left_collar': (0.0, 0.026, 0.066), 'left_shoulder': (0.0, 0.070, 0.010),
     'left_elbow': (0.0, 0.0, -0.186), 'left_wrist': (0.0, 0.0, -0.146), 'left_hand': (0.0, 0.0, -0.065),
 }
-ANKLE_HEIGHT, TOE_HEIGHT = 0.039, 0.012    # fractions of height, Winter (2009)
+ANKLE_HEIGHT = 0.039                        # fraction of height, Winter (2009)
 FOOT_ARMATURE = 0.04                        # kg m^2 per 70 kg on ankle and toe hinges (others 0.01)
 HEEL_BACK = 0.04                            # heel behind the ankle, fraction of height
 
@@ -113,6 +113,20 @@ BODIES = tuple(j for j in JOINTS if j not in ('left_hand', 'right_hand'))
 
 class HumanoidError(ValueError):
     """Body dimensions that cannot make a humanoid."""
+
+
+def geom_lowest_z(model, data, geom: int) -> float:
+    """Lowest z of a box, capsule or sphere geom in the current kinematics of ``data``."""
+    import mujoco
+    rot = data.geom_xmat[geom].reshape(3, 3)
+    size = model.geom_size[geom]
+    z = float(data.geom_xpos[geom][2])
+    kind = model.geom_type[geom]
+    if kind == mujoco.mjtGeom.mjGEOM_BOX:
+        return z - float(np.abs(rot[2]) @ size)
+    if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        return z - abs(float(rot[2, 2])) * float(size[1]) - float(size[0])
+    return z - float(size[0])
 
 
 def _left(name: str) -> str:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .humanoid import Humanoid
+from .humanoid import Humanoid, geom_lowest_z
 from .rotations import matrix_to_6d
 from .skeleton import JOINTS, PARENTS
 
@@ -168,7 +168,7 @@ class Retargeter:
             joints[f] = self._site_positions()
             rot6[f] = local_rotations_6d(self, d)
             for side, geoms in enumerate(self.foot_geoms):
-                soles[f, side] = min(_lowest_point(m, d, g) for g in geoms)
+                soles[f, side] = min(geom_lowest_z(m, d, g) for g in geoms)
         return joints, rot6, soles
 
     def kinematics(self, qpos: np.ndarray) -> np.ndarray:
@@ -190,12 +190,6 @@ def local_rotations_6d(solver: Retargeter, data) -> np.ndarray:
             r = xmat[solver.body_ids[JOINTS[PARENTS[i]]]].T @ r
         out[i] = matrix_to_6d(r)
     return out
-
-
-def _lowest_point(m, d, geom: int) -> float:
-    """Lowest z of a box geom."""
-    rot = d.geom_xmat[geom].reshape(3, 3)
-    return float(d.geom_xpos[geom][2] - np.abs(rot[2]) @ m.geom_size[geom])
 
 
 def _horizontal_speed(points: np.ndarray, fps: float) -> np.ndarray:
@@ -274,9 +268,3 @@ def _contact_labels(soles: np.ndarray, joints: np.ndarray, fps: float, cfg: IKCo
                            _horizontal_speed(joints[:, JOINTS.index(toe)], fps))
         out[:, side] = (soles[:, side] < cfg.contact_height) & (speed < cfg.contact_speed)
     return out
-
-
-def root_trajectory(qpos: np.ndarray) -> np.ndarray:
-    """(F, 7) root position and unit quaternion (w, x, y, z) from qpos."""
-    return np.asarray(qpos)[:, :7].copy()
-

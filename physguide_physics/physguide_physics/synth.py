@@ -125,14 +125,6 @@ class CameraSampler:
         return Camera(self.width, self.height, f, f, self.width / 2.0, self.height / 2.0, rot, pos)
 
 
-def camera_from_info(k: np.ndarray, width: int, height: int, rotation: np.ndarray,
-                     position: np.ndarray) -> Camera:
-    """Camera from a CameraInfo K matrix (3x3 or 9 values) and a pose."""
-    k = np.asarray(k, dtype=np.float64).reshape(3, 3)
-    return Camera(int(width), int(height), k[0, 0], k[1, 1], k[0, 2], k[1, 2],
-                  np.asarray(rotation, float), np.asarray(position, float))
-
-
 @dataclass(frozen=True)
 class DetectorErrorModel:
     """Parameters of the detector-error model (see the module docstring)."""

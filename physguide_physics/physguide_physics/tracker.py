@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 
-from .humanoid import CONTACT_BODIES, Humanoid
+from .humanoid import CONTACT_BODIES, Humanoid, geom_lowest_z
 from .skeleton import JOINTS
 
 G = 9.81
@@ -128,7 +128,6 @@ class Tracker:
         self.ctrl_hi = m.actuator_ctrlrange[:, 1].copy()
         self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._committed = None
-        self.total_resets = 0
         self._jacp = np.zeros((3, self.nv))
         # residual PD constants (see _residual)
         inertia = self.mass * self.height ** 2 / 12.0
@@ -178,22 +177,7 @@ class Tracker:
     def _lowest_point(self) -> float:
         """Lowest z over the character's geoms (boxes, capsules, spheres)."""
         m, d = self.model, self.data
-        low = np.inf
-        for g in range(m.ngeom):
-            if g == self.floor:
-                continue
-            rot = d.geom_xmat[g].reshape(3, 3)
-            size = m.geom_size[g]
-            z = d.geom_xpos[g][2]
-            kind = m.geom_type[g]
-            if kind == self._mj.mjtGeom.mjGEOM_BOX:
-                z -= np.abs(rot[2]) @ size
-            elif kind == self._mj.mjtGeom.mjGEOM_CAPSULE:
-                z -= abs(rot[2, 2]) * size[1] + size[0]
-            else:
-                z -= size[0]
-            low = min(low, z)
-        return float(low)
+        return min(geom_lowest_z(m, d, g) for g in range(m.ngeom) if g != self.floor)
 
     @property
     def committed(self) -> bool:
@@ -282,7 +266,7 @@ class Tracker:
     def _residual(self, q_ref, v_ref, extra: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Residual root wrench (world force, body-frame torque as the free joint's dofs), bounded;
         written into ``out`` (6,). Called every substep, so kept free of temporaries."""
-        d, cfg = self.data, self.config
+        d = self.data
         q, v = d.qpos, d.qvel
         f = out[:3]
         np.subtract(q_ref[:3], q[:3], out=f)
@@ -420,7 +404,6 @@ class Tracker:
             if k + 1 == commit:
                 committed = self._get_state()
         self._committed = committed
-        self.total_resets += resets if commit else 0
         return TrackResult(out_q, out_j, success, errors, reasons, contacts, resets, residuals)
 
     def seed_state_from(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
