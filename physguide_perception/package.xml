@@ -15,6 +15,10 @@
   <exec_depend>python3-numpy</exec_depend>
   <!-- onnxruntime, opencv-contrib-python-headless, mediapipe: pip (see README) -->
   <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>physguide_physics</exec_depend>
+  <!-- onnxruntime has no rosdep key: pip install onnxruntime (see requirements/pip-mode.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -13,6 +13,9 @@ graph:
       executable: keypoints_check
       package: physguide_perception
       remappings: {}
+    - name: motion_estimator
+      executable: motion_estimator
+      package: physguide_perception
     - name: physics_tracker
       executable: physics_tracker
       package: physguide_physics
@@ -23,6 +26,29 @@ keypoints_check:
     min_keypoints: 6        # fewer seen keypoints: status low_confidence
     reliable: true          # false for best-effort (sensor-data) keypoint publishers
     qos_depth: 100
+
+motion_estimator:
+  ros__parameters:
+    models: ""              # folder with model.json + ONNX files; empty: the shipped models
+    body: ""                # must match physics_tracker.body
+    height: 1.75            # must match physics_tracker.height
+    window: 16              # frames per estimate (H)
+    stride: 4               # new frames between estimates
+    lookahead: 4            # newest frames kept uncommitted (future context)
+    steps: 5                # reverse diffusion steps T
+    guided: 3               # physics-guided steps s (the last s of T)
+    gradient: true          # reprojection gradient in the denoiser's condition
+    physics: true           # false: kinematic output only (motion/kinematic), no tracking
+    max_gap: 15             # frames without a detection before the person counts as gone
+    seed: 0
+    camera_height: 1.5      # camera pose in the world (z up, floor at z = 0) ...
+    camera_pitch_deg: 0.0   # ... down positive
+    camera_roll_deg: 0.0
+    camera_yaw_deg: 0.0     # camera at the x-y origin looking along +x turned by this
+    frame_id: world
+    track_timeout_s: 5.0
+    flush_after_s: 0.5      # commit pending frames after this long without input
+    reliable: true
 
 physics_tracker:
   ros__parameters:

@@ -190,6 +190,99 @@ def cmd_bench_dds(args) -> int:
     return run_bench(count=args.count, rate=args.rate, json_path=args.json)
 
 
+def _data_or_error(path: str, command: str):
+    from pathlib import Path
+    if not (Path(path) / 'index.json').is_file():
+        return _err(command, f'{path}/index.json not found: run `physguide data build --out {path}` first')
+    return None
+
+
+def cmd_train_encoder(args) -> int:
+    from physguide_perception.training import EncoderTrainConfig, TrainingError, train_encoder
+    bad = _data_or_error(args.data, 'physguide train encoder')
+    if bad is not None:
+        return bad
+    cfg = EncoderTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips,
+                             window_stride=args.window_stride)
+    try:
+        s = train_encoder(args.data, args.out, cfg, progress=not args.no_progress)
+    except TrainingError as err:
+        return _err('physguide train encoder', str(err))
+    f = s['final']
+    print(f'encoder: {s["train_clips"]} clips, {s["train_windows"]} windows of {cfg.window} frames, '
+          f'{cfg.epochs} epochs in {s["seconds"]:.0f} s; loss {s["first"]["train_total"]:.3f} -> '
+          f'{f["train_total"]:.3f}; validation pelvis-aligned joint error {f["val_mpjpe_mm"]:.1f} mm. '
+          f'Wrote {args.out}/encoder.pt, encoder.json, encoder_log.csv, encoder_loss.png')
+    return 0
+
+
+def cmd_train_denoiser(args) -> int:
+    from physguide_perception.training import DenoiserTrainConfig, TrainingError, train_denoiser
+    bad = _data_or_error(args.data, 'physguide train denoiser')
+    if bad is not None:
+        return bad
+    cfg = DenoiserTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips,
+                              cache_windows=args.cache_windows, workers=args.workers)
+    try:
+        s = train_denoiser(args.data, args.out, cfg, progress=not args.no_progress)
+    except TrainingError as err:
+        return _err('physguide train denoiser', str(err))
+    f = s['final']
+    print(f'denoiser: {s["cache_windows"]} tracked windows ({100 * s["cache_success_rate"]:.1f} % of frames '
+          f'tracked, {s["cache_seconds"]:.0f} s), {cfg.epochs} epochs, {s["seconds"]:.0f} s in all; loss '
+          f'{s["first"]["train_total"]:.3f} -> {f["train_total"]:.3f}; validation joint error '
+          f'{f["val_mpjpe_mm"]:.1f} mm. Wrote {args.out}/denoiser.pt, denoiser.json, denoiser_log.csv, '
+          f'denoiser_loss.png')
+    return 0
+
+
+def cmd_train_export(args) -> int:
+    from physguide_perception.export import export, parity
+    from physguide_perception.training import TrainingError
+    try:
+        meta = export(args.models, args.out)
+        diff = parity(args.models, args.out)
+    except TrainingError as err:
+        return _err('physguide train export', str(err))
+    sizes = {k: (Path(args.out) / k).stat().st_size / 1e6 for k in meta['files']}
+    print(f'wrote {args.out}/model.json, ' + ', '.join(f'{k} ({v:.2f} MB)' for k, v in sizes.items()))
+    print('torch vs onnxruntime, max abs difference: ' + ', '.join(f'{k} {v:.2e}' for k, v in diff.items()))
+    return 0 if max(diff.values()) <= 1e-4 else _err('physguide train export', 'parity check failed (> 1e-4)')
+
+
+def cmd_eval(args) -> int:
+    from physguide_perception.evaluate import ablation_rows, evaluate, format_table
+    data = args.data
+    if args.mocap:
+        from physguide_physics.dataset import build
+        from physguide_physics.mocap.clip import MocapError
+        data = args.work
+        try:
+            build(args.mocap, data, progress=not args.no_progress)
+        except (MocapError, OSError, ValueError) as err:
+            return _err('physguide eval', f'{args.mocap}: {err}')
+        split = 'all'
+    else:
+        split = args.split
+        bad = _data_or_error(data, 'physguide eval')
+        if bad is not None:
+            return bad
+    rows = ablation_rows(args.best_s)
+    if args.rows:
+        rows = [r for r in rows if any(k in r.name for k in args.rows)]
+    try:
+        report = evaluate(data, split, rows, seed=args.seed, models_dir=args.models, workers=args.workers,
+                          clips=args.clips, progress=not args.no_progress, plots=args.plots)
+    except ValueError as err:
+        return _err('physguide eval', str(err))
+    print(format_table(report))
+    if args.plots:
+        print(f'plots: {args.plots}/<clip>.png')
+    if args.json:
+        _write_json(args.json, report, 'wrote')
+    return 0
+
+
 def _group(sub, name: str, help_text: str, description: str, metavar: str):
     """A subcommand that has subcommands of its own (bag, bench, data)."""
     parser = sub.add_parser(name, help=help_text, description=description)
@@ -324,6 +417,66 @@ def build_parser() -> argparse.ArgumentParser:
     dw.add_argument('--frames', type=int, default=6, help='frames in the image strip (default 6)')
     dw.add_argument('--no-video', action='store_true', help='skip the mp4')
     dw.set_defaults(func=cmd_data_show)
+
+    tsub = _group(sub, 'train', 'train the encoder and the denoiser, export them to ONNX',
+                  'Train the latent-Gaussian encoder, then the physics-guided denoiser (the tracker in the loop), '
+                  'on a built data set (physguide data build), and export both to ONNX with a parity check.',
+                  '<train command>')
+    te = tsub.add_parser('encoder', help='train the encoder (GRU over keypoint windows -> Gaussians over motion)',
+                         description='Windows of the training split, observations re-drawn every epoch from random '
+                                     'cameras and the detector-error model; losses: motion, shape, joints, '
+                                     'reprojection, KL. Writes encoder.pt, encoder.json (configs, normalization, '
+                                     'summary), encoder_log.csv and encoder_loss.png to --out.')
+    td = tsub.add_parser('denoiser', help='train the denoiser (needs the encoder in --out)',
+                         description='Tracks a cache of noised windows with the MuJoCo tracker once, then trains '
+                                     'F(x_t, t, c_t) on guided (tracked) and unguided samples. Writes '
+                                     'denoiser.pt, denoiser.json, denoiser_log.csv and denoiser_loss.png to --out.')
+    for t, epochs, seed in ((te, 30, 0), (td, 60, 1)):
+        t.add_argument('--data', default='build/data', help='built data set (default build/data)')
+        t.add_argument('--out', default='build/models', help='checkpoint folder (default build/models)')
+        t.add_argument('--epochs', type=int, default=epochs, help=f'epochs (default {epochs})')
+        t.add_argument('--seed', type=int, default=seed, help=f'seed (default {seed})')
+        t.add_argument('--max-clips', type=int, default=0, help='use at most this many clips (0: all; smoke runs)')
+        t.add_argument('--no-progress', action='store_true', help='no progress bars')
+    te.add_argument('--window-stride', type=int, default=8, help='a training window every this many frames (default 8)')
+    td.add_argument('--cache-windows', type=int, default=3000, help='tracked windows in the cache (default 3000)')
+    td.add_argument('--workers', type=int, default=2, help='processes tracking the cache (default 2)')
+    te.set_defaults(func=cmd_train_encoder)
+    td.set_defaults(func=cmd_train_denoiser)
+    tx = tsub.add_parser('export', help='export both networks to ONNX and check parity with torch',
+                         description='Write encoder.onnx, denoiser.onnx and model.json to --out and compare '
+                                     'torch and onnxruntime outputs on fixed inputs (fails above 1e-4).')
+    tx.add_argument('--models', default='build/models', help='checkpoint folder (default build/models)')
+    tx.add_argument('--out', default='physguide_perception/physguide_perception/models',
+                    help='ONNX folder (default: the package\'s shipped models)')
+    tx.set_defaults(func=cmd_train_export)
+
+    ev = sub.add_parser('eval', help='the ablation on held-out clips: accuracy, plausibility, success, speed',
+                        description='Run the streaming estimator on synthetic observations (seeded cameras, '
+                                    'detector-error model) of the clips of --split, or of any folder of BVH / '
+                                    'ASF-AMC files (--mocap), for each ablation row: encoder sample; encoder + '
+                                    'tracking as post-processing; denoising without physics; physics-guided '
+                                    'denoising with s = 1, 2, 3, 5 at T = 5; guidance without the gradient '
+                                    'condition; T = 3, 7, 10 at --best-s.',
+                        epilog='JSON keys: split, clips, seed, estimator{window, stride, lookahead}, tracker, '
+                               'seconds, rows[]: row, frames, frames_without_pose, mpjpe (pelvis-aligned), '
+                               'pa_mpjpe, root_error, e_s, sigma_s, accel_error, foot_skating, penetration, '
+                               'floating (mm; e_s and skating mm/frame, accel mm/frame^2), success (0-1, NaN '
+                               'without physics), fps, physics, steps, guided, gradient.')
+    ev.add_argument('--split', default='test', choices=('train', 'val', 'test', 'all'), help='default test')
+    ev.add_argument('--data', default='build/data', help='built data set (default build/data)')
+    ev.add_argument('--mocap', help='a folder of BVH / ASF-AMC files to build (into --work) and score instead')
+    ev.add_argument('--work', default='build/eval_data', help='where --mocap is built (default build/eval_data)')
+    ev.add_argument('--models', help='ONNX model folder (default: the shipped models)')
+    ev.add_argument('--json', help='also write the report to this JSON file')
+    ev.add_argument('--plots', help='folder for per-clip plots (foot heights and contacts, joint error)')
+    ev.add_argument('--rows', nargs='+', help='only rows whose name contains one of these')
+    ev.add_argument('--clips', nargs='+', help='only clips whose id contains one of these')
+    ev.add_argument('--best-s', type=int, default=3, help='s for the no-gradient and T rows (default 3)')
+    ev.add_argument('--seed', type=int, default=0, help='seed of cameras, detector errors and sampling (default 0)')
+    ev.add_argument('--workers', type=int, default=2, help='processes (default 2)')
+    ev.add_argument('--no-progress', action='store_true')
+    ev.set_defaults(func=cmd_eval)
 
     d = sub.add_parser('demo', help='run the main job on the embedded sample input',
                        description='Build (or reuse) the sample keypoint bag, play it through the node '

@@ -30,6 +30,8 @@ NODES: dict[str, NodeSpec] = {spec.executable: spec for spec in (
              'BagRecorderNode', 'records topics to a rosbag2 bag (MCAP by default)'),
     NodeSpec('keypoints_check', 'physguide_perception', 'physguide_perception.nodes.keypoints_check',
              'KeypointsCheckNode', 'validates 2D keypoints, converts layouts to coco17, one status per frame'),
+    NodeSpec('motion_estimator', 'physguide_perception', 'physguide_perception.nodes.motion_estimator',
+             'MotionEstimatorNode', 'keypoints + camera_info -> physics-guided diffusion over a sliding window'),
     NodeSpec('physics_tracker', 'physguide_physics', 'physguide_physics.nodes.tracker_node',
              'TrackerNode', 'MuJoCo humanoid tracking reference motions: track_motion service, joint_states, contacts'),
 )}

@@ -67,6 +67,15 @@ class Camera:
         """(..., 3) world -> (..., 3) optical frame."""
         return np.asarray(points) @ self.rotation.T + self.translation
 
+    def to_world(self, points: np.ndarray) -> np.ndarray:
+        """(..., 3) optical frame -> (..., 3) world."""
+        return np.asarray(points) @ self.rotation + self.position
+
+    def normalize(self, uv: np.ndarray) -> np.ndarray:
+        """(..., 2) pixels -> normalized image coordinates ((u - cx) / fx, (v - cy) / fy)."""
+        uv = np.asarray(uv, dtype=np.float64)
+        return np.stack([(uv[..., 0] - self.cx) / self.fx, (uv[..., 1] - self.cy) / self.fy], -1)
+
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(..., 3) world points -> (..., 2) pixels and (...) depth (z in the optical frame)."""
         pc = self.to_camera(points)

@@ -179,6 +179,10 @@ class Tracker:
         m, d = self.model, self.data
         return min(geom_lowest_z(m, d, g) for g in range(m.ngeom) if g != self.floor)
 
+    def reset(self) -> None:
+        """Forget the committed state: the next :meth:`simulate` starts at its first valid frame."""
+        self._committed = None
+
     @property
     def committed(self) -> bool:
         return self._committed is not None

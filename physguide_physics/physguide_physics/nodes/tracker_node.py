@@ -100,7 +100,7 @@ class TrackerNode(Node):
 
     def _on_reset(self, _req, resp):
         with self._lock:
-            self.tracker._committed = None
+            self.tracker.reset()
             self._last_q = None
         resp.success, resp.message = True, 'committed state cleared'
         return resp

@@ -1,0 +1,211 @@
+"""`physguide eval`: the paper's ablation on held-out clips (ROS-free; onnxruntime and mujoco).
+
+Each clip of the chosen split (or of any folder of BVH / ASF-AMC files, built first) is seen
+through a seeded random camera with the detector-error model; the streaming estimator
+(:class:`.sampling.SlidingWindowEstimator`) runs on those detections with each row's settings,
+the camera pose known (as the estimator node gets it from parameters or TF) and the subject's
+humanoid (its built body: shape known) for kinematics and tracking. Identical tracker settings
+for every row (:class:`~physguide_physics.tracker.TrackerConfig` defaults: residual root force
+at most 0.3 m g, so the character cannot hold itself in the air).
+
+Metrics (mm unless stated; :mod:`physguide_physics.metrics`): MPJPE after pelvis alignment,
+PA-MPJPE, root position error, e_s and sigma_s, acceleration error, foot skating (feet in
+ground-truth contact), mean ground penetration, floating (lowest point above the floor in
+frames with a ground-truth contact), success rate (frames the tracker followed; rows without
+physics: n/a), and frames per second of the estimator (one process, wall time per frame).
+Per-clip values are averaged weighted by frames.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from physguide_physics import metrics
+from physguide_physics.skeleton import JOINTS
+
+from .sampling import EstimatorConfig, LocalTracker, SamplerConfig, SlidingWindowEstimator
+
+FEET = [JOINTS.index(j) for j in ('left_ankle', 'right_ankle', 'left_foot', 'right_foot')]
+
+
+@dataclass(frozen=True)
+class Row:
+    name: str
+    config: EstimatorConfig
+
+
+def ablation_rows(best_s: int = 3, base: EstimatorConfig = EstimatorConfig()) -> list[Row]:
+    """The paper's ablation rows (Tables 3 and 4), on our streaming estimator."""
+    def cfg(physics, steps, guided, gradient=True):
+        return replace(base, physics=physics, sampler=SamplerConfig(steps, guided, gradient))
+    rows = [Row('encoder sample', cfg(False, 0, 0)),
+            Row('encoder + tracking (post-processing)', cfg(True, 0, 0)),
+            Row('encoder + denoise T=5, no physics', cfg(False, 5, 0)),
+            Row('encoder + denoise T=5 + tracking (post)', cfg(True, 5, 0))]
+    rows += [Row(f'physics-guided s={s} T=5', cfg(True, 5, s)) for s in (1, 2, 3, 5)]
+    rows.append(Row(f'guided s={best_s} T=5, no gradient (tracked motion only)', cfg(True, 5, best_s, False)))
+    rows += [Row(f'physics-guided s={min(best_s, T)} T={T}', cfg(True, T, min(best_s, T))) for T in (3, 7, 10)]
+    return rows
+
+
+def _clip_job(args):
+    """Worker: every row on one clip; returns per-row metric inputs."""
+    clip_path, body_json, rows, seed, models_dir = args
+    from physguide_physics.dataset import load_clip
+    from physguide_physics.synth import CameraSampler, DetectorErrorModel, observe
+    from physguide_physics.tracker import Tracker, TrackerConfig
+
+    from .motion import Kinematics
+    from .runtime import DEFAULT_MODELS, MotionModels
+    from .training import subject_humanoid
+    models = MotionModels(models_dir or DEFAULT_MODELS)
+    clip = load_clip(clip_path)
+    hum = subject_humanoid(body_json)
+    kin = Kinematics(hum)
+    gt_q = clip['qpos'].astype(np.float64)
+    gt_joints, gt_coco, _ = kin(gt_q, lowest=True)
+    rng = np.random.default_rng(seed)
+    camera = CameraSampler().sample(rng, gt_q[0, :3])
+    obs = observe(gt_coco, camera, rng, DetectorErrorModel())
+    tracker = Tracker(hum, TrackerConfig())
+    out = {}
+    for row in rows:
+        est = SlidingWindowEstimator(models, hum, camera, row.config, LocalTracker(tracker), seed=seed)
+        est.reset()
+        t0 = time.perf_counter()
+        frames = []
+        for f in range(len(gt_q)):
+            frames += est.push(f, obs.keypoints[f])
+        frames += est.flush()
+        wall = time.perf_counter() - t0
+        frames.sort(key=lambda fr: fr.stamp)
+        assert [fr.stamp for fr in frames] == list(range(len(gt_q))), 'every input frame yields one output'
+        have = np.array([fr.qpos is not None for fr in frames])
+        q = np.array([fr.qpos if fr.qpos is not None else gt_q[i] for i, fr in enumerate(frames)])
+        joints, _, lowest = kin(q, lowest=True)
+        out[row.name] = {'joints': joints, 'lowest': lowest, 'have': have,
+                         'success': np.array([fr.success for fr in frames]), 'wall': wall}
+    return {'clip': Path(clip_path).stem, 'gt_joints': gt_joints, 'contacts': clip['contacts'], 'rows': out}
+
+
+def clip_metrics(joints, gt, lowest, contact, success=None) -> dict:
+    rel = joints - joints[:, :1]
+    grel = gt - gt[:, :1]
+    feet_contact = np.repeat(contact, 2, axis=1)[:, [0, 2, 1, 3]]
+    e_s, sigma_s = metrics.smoothness_error(joints, gt)
+    return {'mpjpe': metrics.mpjpe(rel, grel), 'pa_mpjpe': metrics.pa_mpjpe(joints, gt),
+            'root_error': float(np.linalg.norm(joints[:, 0] - gt[:, 0], axis=-1).mean() * 1000.0),
+            'e_s': e_s, 'sigma_s': sigma_s, 'accel_error': metrics.acceleration_error(joints, gt),
+            'foot_skating': metrics.foot_skating(joints[:, FEET], feet_contact),
+            'penetration': metrics.ground_penetration(lowest), 'floating': metrics.floating(lowest, contact.any(axis=1)),
+            'success': metrics.success_rate(success) if success is not None else float('nan')}
+
+
+def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None = None, seed: int = 0,
+             models_dir: str | Path | None = None, workers: int = 2, clips: list[str] | None = None,
+             progress: bool = True, plots: str | Path | None = None) -> dict:
+    """Run the rows on the clips of ``split`` ('all' for every clip); returns the report."""
+    from multiprocessing import get_context
+    from tqdm import tqdm
+    root = Path(data_dir)
+    index = json.loads((root / 'index.json').read_text())
+    entries = [c for c in index['clips'] if split == 'all' or c['split'] == split]
+    if clips:
+        entries = [c for c in entries if any(k in c['clip'] for k in clips)]
+    if not entries:
+        raise ValueError(f'no clips of split {split!r} in {root}')
+    rows = rows or ablation_rows()
+    jobs = [(str(root / 'clips' / f'{c["clip"]}.npz'), str(root / 'bodies' / f'{c["body"]}.json'), rows,
+             seed + i, str(models_dir) if models_dir else None) for i, c in enumerate(entries)]
+    t0 = time.time()
+    results = []
+    with get_context('fork').Pool(max(1, workers)) as pool:
+        for res in tqdm(pool.imap_unordered(_clip_job, jobs), total=len(jobs), desc='eval', unit='clip',
+                        disable=not progress):
+            results.append(res)
+    results.sort(key=lambda r: r['clip'])
+    table = []
+    for row in rows:
+        per, weights, wall, missing = [], [], 0.0, 0
+        for r in results:
+            o = r['rows'][row.name]
+            m = clip_metrics(o['joints'], r['gt_joints'], o['lowest'], r['contacts'],
+                             o['success'] if row.config.physics else None)
+            per.append(m)
+            weights.append(len(o['joints']))
+            wall += o['wall']
+            missing += int((~o['have']).sum())
+        w = np.asarray(weights, float)
+        agg = {k: float(np.average([p[k] for p in per], weights=w)) for k in per[0]}
+        agg.update({'row': row.name, 'frames': int(w.sum()), 'frames_without_pose': missing,
+                    'fps': float(w.sum() / max(wall, 1e-9)), 'physics': row.config.physics,
+                    'steps': row.config.sampler.steps, 'guided': row.config.sampler.guided,
+                    'gradient': row.config.sampler.gradient})
+        table.append(agg)
+    report = {'split': split, 'clips': [r['clip'] for r in results], 'seed': seed, 'rows': table,
+              'estimator': {'window': rows[0].config.window, 'stride': rows[0].config.stride,
+                            'lookahead': rows[0].config.lookahead},
+              'tracker': 'TrackerConfig defaults (residual force <= 0.3 m g, torque <= 0.1 m g H)',
+              'seconds': round(time.time() - t0, 1)}
+    if plots:
+        draw_plots(results, rows, Path(plots))
+        report['plots'] = str(plots)
+    return report
+
+
+def format_table(report: dict) -> str:
+    cols = [('MPJPE', 'mpjpe'), ('PA-MPJPE', 'pa_mpjpe'), ('root', 'root_error'), ('e_s', 'e_s'),
+            ('sig_s', 'sigma_s'), ('accel', 'accel_error'), ('skate', 'foot_skating'),
+            ('pen', 'penetration'), ('float', 'floating'), ('success', 'success'), ('fps', 'fps')]
+    head = f'{"row":<52}' + ''.join(f'{c:>9}' for c, _ in cols)
+    lines = [head, '-' * len(head)]
+    for r in report['rows']:
+        vals = []
+        for c, k in cols:
+            v = r[k]
+            if k == 'success':
+                vals.append(f'{"n/a":>9}' if not r['physics'] else f'{100 * v:>8.1f}%')
+            else:
+                vals.append(f'{v:>9.1f}')
+        lines.append(f'{r["row"][:52]:<52}' + ''.join(vals))
+    lines.append(f'{len(report["clips"])} clips, {report["rows"][0]["frames"]} frames; lengths in mm '
+                 f'(e_s, skating: mm/frame; accel: mm/frame^2); MPJPE pelvis-aligned; fps per process')
+    return '\n'.join(lines)
+
+
+def draw_plots(results: list, rows: list[Row], out: Path) -> None:
+    """Per clip: foot heights with ground-truth contacts, and joint error over time, per row."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    out.mkdir(parents=True, exist_ok=True)
+    show = [r for r in rows if r.name.startswith(('encoder sample', 'encoder + tracking', 'physics-guided s=3 T=5'))]
+    for res in results:
+        gt, contact = res['gt_joints'], res['contacts']
+        fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+        t = np.arange(len(gt)) / 30.0
+        for side, ax in zip((0, 1), axes[:2]):
+            foot = FEET[side]
+            ax.plot(t, gt[:, foot, 2], 'k-', lw=1.5, label='ground truth')
+            for row in show:
+                ax.plot(t, res['rows'][row.name]['joints'][:, foot, 2], lw=1, label=row.name)
+            ax.fill_between(t, 0, 0.02, where=contact[:, side], color='tab:green', alpha=0.3, step='mid',
+                            label='GT contact')
+            ax.axhline(0, color='gray', lw=0.5)
+            ax.set_ylabel(f'{"left" if side == 0 else "right"} ankle z (m)')
+        for row in show:
+            j = res['rows'][row.name]['joints']
+            err = np.linalg.norm((j - j[:, :1]) - (gt - gt[:, :1]), axis=-1).mean(axis=1) * 1000
+            axes[2].plot(t, err, lw=1, label=row.name)
+        axes[2].set_ylabel('joint error (mm, pelvis-aligned)')
+        axes[2].set_xlabel('time (s)')
+        axes[0].legend(fontsize=7, loc='upper right')
+        axes[0].set_title(res['clip'])
+        fig.tight_layout()
+        fig.savefig(out / f'{res["clip"]}.png', dpi=90)
+        plt.close(fig)

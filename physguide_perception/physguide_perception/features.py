@@ -1,0 +1,69 @@
+"""Per-frame observation features of COCO-17 detections (ROS-free, numpy).
+
+CLIFF-style (Li et al. 2022): the keypoints are normalized to the person's box, and the box's
+place and size in the full image go in too, in normalized image coordinates (pixels minus the
+principal point, over the focal length), so that the root's translation in the camera frame can
+be recovered from them.
+
+Per frame, :data:`FEATURE_DIM` = 55 values:
+
+====== ===== ============================================================================
+slice  size  meaning
+====== ===== ============================================================================
+0:34   34    keypoint k's (x, y): (normalized coordinate - box centre) / box size; 0 if unused
+34:51  17    confidence (0 where the keypoint is missing, NaN or below ``min_confidence``)
+51:54  3     box centre (bx, by) and log box size, normalized image coordinates
+54     1     1 when the frame has a usable detection (at least ``min_keypoints`` keypoints)
+====== ===== ============================================================================
+
+A frame without a usable detection is all zeros (its flag included).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from physguide_physics.synth import Camera
+
+FEATURE_DIM = 55
+MIN_CONFIDENCE = 0.05
+MIN_KEYPOINTS = 4
+
+
+def usable(keypoints: np.ndarray, min_confidence: float = MIN_CONFIDENCE,
+           min_keypoints: int = MIN_KEYPOINTS) -> np.ndarray:
+    """(F, 17, 3) -> (F, 17) bool: finite keypoints with enough confidence, in frames with enough."""
+    kp = np.asarray(keypoints, dtype=np.float64)
+    ok = np.isfinite(kp).all(axis=-1) & (np.nan_to_num(kp[..., 2]) >= min_confidence)
+    ok &= (ok.sum(axis=-1) >= min_keypoints)[:, None]
+    return ok
+
+
+def observation_features(keypoints: np.ndarray, camera: Camera,
+                         min_confidence: float = MIN_CONFIDENCE,
+                         min_keypoints: int = MIN_KEYPOINTS) -> tuple[np.ndarray, np.ndarray]:
+    """(F, 17, 3) pixel keypoints with confidence -> features (F, 55) and normalized keypoints
+    (F, 17, 3): normalized image coordinates and a weight (the confidence, 0 where unused)."""
+    kp = np.asarray(keypoints, dtype=np.float64)
+    if kp.ndim != 3 or kp.shape[1:] != (17, 3):
+        raise ValueError(f'keypoints must be (F, 17, 3), got {kp.shape}')
+    n = len(kp)
+    ok = usable(kp, min_confidence, min_keypoints)
+    uv = camera.normalize(np.nan_to_num(kp[..., :2]))
+    w = np.where(ok, np.nan_to_num(kp[..., 2]), 0.0)
+    feats = np.zeros((n, FEATURE_DIM))
+    frames = ok.any(axis=1)
+    for f in np.flatnonzero(frames):
+        p = uv[f, ok[f]]
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        centre = 0.5 * (lo + hi)
+        size = max(float(np.max(hi - lo)) * 1.2, 1e-3)
+        rel = (uv[f] - centre) / size
+        rel[~ok[f]] = 0.0
+        feats[f, 0:34] = rel.ravel()
+        feats[f, 34:51] = w[f]
+        feats[f, 51:53] = centre
+        feats[f, 53] = np.log(size)
+        feats[f, 54] = 1.0
+    norm = np.concatenate([np.where(ok[..., None], uv, 0.0), w[..., None]], axis=-1)
+    return feats, norm

@@ -1,0 +1,306 @@
+"""motion_estimator: keypoints -> physics-guided motion, as a ROS 2 node.
+
+Subscribes ``keypoints`` (physguide_msgs/Keypoints2D, COCO-17) and ``camera_info``
+(sensor_msgs/CameraInfo); runs the streaming estimator (:mod:`physguide_perception.sampling`)
+with the shipped ONNX models; each guided denoising step and each commit is a call of the
+``track_motion`` service of ``physics_tracker``, which publishes the committed frames
+(``joint_states``, ``contacts``, ...). Publishes ``motion/kinematic``
+(physguide_msgs/HumanMotion, the denoised kinematic pose of each final frame) and
+``motion/status`` (physguide_msgs/TrackingStatus): one per input frame, with reason ``ok``,
+``interpolated`` (no usable detection, filled in from its neighbours), ``tracking_failed``,
+``no_person``, ``no_camera_info``, ``invalid_input``, ``duplicate_stamp``, ``out_of_order`` or
+``tracker_unavailable``.
+
+Camera pose in the world (z up, floor at z = 0): parameters ``camera_height``,
+``camera_pitch_deg`` (down positive), ``camera_roll_deg`` and ``camera_yaw_deg``; the camera
+stands at the world's x-y origin looking along +x turned by the yaw.
+
+Frames are estimated on a worker thread (callbacks only queue them), so the node works with any
+executor. When no frame arrives for ``flush_after_s`` (end of a bag), pending frames are
+committed.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+
+from physguide_msgs.msg import HumanMotion, Keypoints2D, TrackingStatus
+from physguide_msgs.srv import TrackMotion
+
+from ..conversions import keypoints_msg_to_arrays
+from ..keypoints import CheckConfig, check_frame
+from ..motion import MotionError, camera_from_info, camera_pose_from_parameters
+from ..runtime import DEFAULT_MODELS, MotionModels
+from ..sampling import EstimatorConfig, SamplerConfig, SlidingWindowEstimator, TrackOutcome
+
+
+class ServiceTracker:
+    """Tracker backend over the ``track_motion`` service (called from the worker thread)."""
+
+    def __init__(self, node, qpos_names: list[str], timeout_s: float, frame_id: str):
+        self.node = node
+        self.names = qpos_names
+        self.timeout = timeout_s
+        self.frame_id = frame_id
+        self.client = node.create_client(TrackMotion, 'track_motion')
+        self.reset_client = node.create_client(Trigger, 'reset')
+
+    def _call(self, client, req):
+        if not client.wait_for_service(timeout_sec=self.timeout):
+            raise TimeoutError(f'service {client.srv_name} is not available')
+        done = threading.Event()
+        fut = client.call_async(req)
+        fut.add_done_callback(lambda _f: done.set())
+        if not done.wait(self.timeout):
+            raise TimeoutError(f'service {client.srv_name} did not answer within {self.timeout:.1f} s')
+        return fut.result()
+
+    def simulate(self, qpos: np.ndarray, commit: int, stamps: list) -> TrackOutcome:
+        req = TrackMotion.Request()
+        req.frame_stamps = list(stamps)
+        req.qpos_names = self.names
+        req.reference_qpos = np.asarray(qpos, dtype=np.float64).ravel().tolist()
+        req.commit_frames = int(commit)
+        req.frame_id = self.frame_id
+        resp = self._call(self.client, req)
+        if not resp.accepted:
+            raise RuntimeError(f'track_motion rejected the window: {resp.message}')
+        n = len(stamps)
+        return TrackOutcome(np.asarray(resp.tracked_qpos).reshape(n, -1), np.asarray(resp.success, bool),
+                            list(resp.contacts))
+
+    def reset(self) -> None:
+        try:
+            self._call(self.reset_client, Trigger.Request())
+        except TimeoutError as err:
+            self.node.get_logger().warning(f'tracker reset failed: {err}')
+
+
+class MotionEstimatorNode(Node):
+
+    def __init__(self, *, node_name: str = 'motion_estimator', **kwargs):
+        super().__init__(node_name, **kwargs)
+        d = self.declare_parameter
+        ro = dict(read_only=True)
+        e, s = EstimatorConfig(), SamplerConfig()
+        d('models', '', ParameterDescriptor(description='folder with model.json and the ONNX files; empty: '
+                                                        'the models shipped in physguide_perception', **ro))
+        d('body', '', ParameterDescriptor(description='body JSON (bodies/<id>.json of physguide data build); '
+                                                      'empty: a standard body of `height`. Must match the '
+                                                      'tracker\'s', **ro))
+        d('height', 1.75, ParameterDescriptor(description='standing height (m) of the standard body',
+                                             floating_point_range=[FloatingPointRange(from_value=0.5, to_value=2.6)],
+                                             **ro))
+        d('window', e.window, ParameterDescriptor(description='frames per estimate (H)', **ro))
+        d('stride', e.stride, ParameterDescriptor(description='new frames between estimates', **ro))
+        d('lookahead', e.lookahead, ParameterDescriptor(description='newest frames kept uncommitted', **ro))
+        d('steps', s.steps, ParameterDescriptor(description='reverse diffusion steps T (0: encoder sample)',
+                                                integer_range=[IntegerRange(from_value=0, to_value=50)], **ro))
+        d('guided', s.guided, ParameterDescriptor(description='physics-guided steps s (the last s of T)',
+                                                  integer_range=[IntegerRange(from_value=0, to_value=50)], **ro))
+        d('gradient', s.gradient, ParameterDescriptor(description='reprojection gradient in the condition', **ro))
+        d('physics', e.physics, ParameterDescriptor(description='commit through the tracker (false: kinematic '
+                                                                'output only, no joint_states)', **ro))
+        d('max_gap', e.max_gap, ParameterDescriptor(description='frames without a detection before the '
+                                                                'person counts as gone', **ro))
+        d('seed', 0, ParameterDescriptor(description='seed of the encoder sampling', **ro))
+        d('camera_height', 1.5, ParameterDescriptor(description='camera height above the floor (m)', **ro))
+        d('camera_pitch_deg', 0.0, ParameterDescriptor(description='camera pitch, down positive (deg)', **ro))
+        d('camera_roll_deg', 0.0, ParameterDescriptor(description='camera roll (deg)', **ro))
+        d('camera_yaw_deg', 0.0, ParameterDescriptor(description='camera yaw about world z (deg)', **ro))
+        d('frame_id', 'world', ParameterDescriptor(description='world frame of the outputs', **ro))
+        d('track_timeout_s', 5.0, ParameterDescriptor(description='wait for track_motion at most this long', **ro))
+        d('flush_after_s', 0.5, ParameterDescriptor(description='commit pending frames after this long '
+                                                                'without input (end of a stream)', **ro))
+        d('reliable', True, ParameterDescriptor(description='reliable QoS on keypoints', **ro))
+        gp = lambda n: self.get_parameter(n).value  # noqa: E731
+        from physguide_physics.humanoid import build_humanoid
+        from physguide_physics.nodes.tracker_node import _load_body
+        self.humanoid = build_humanoid(_load_body(gp('body'), float(gp('height')), 0.0))
+        self.models = MotionModels(gp('models') or DEFAULT_MODELS)
+        self.cfg = EstimatorConfig(window=int(gp('window')), stride=int(gp('stride')),
+                                   lookahead=int(gp('lookahead')), physics=bool(gp('physics')),
+                                   max_gap=int(gp('max_gap')),
+                                   sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient'))))
+        self.cfg.validate()
+        if self.cfg.sampler.guided > self.cfg.sampler.steps:
+            raise ValueError(f'guided ({self.cfg.sampler.guided}) must not exceed steps ({self.cfg.sampler.steps})')
+        self.rotation, self.position = camera_pose_from_parameters(
+            float(gp('camera_height')), float(gp('camera_pitch_deg')), float(gp('camera_roll_deg')),
+            float(gp('camera_yaw_deg')))
+        self.frame_id = gp('frame_id')
+        self.flush_after = float(gp('flush_after_s'))
+        self.backend = ServiceTracker(self, self.humanoid.qpos_names(), float(gp('track_timeout_s')),
+                                      self.frame_id) if self.cfg.physics else None
+        self.seed = int(gp('seed'))
+        self.estimator = None
+        self._camera = None
+        self._last_stamp = None
+        self._last_input = None
+        self._queue: queue.Queue = queue.Queue()
+        self._input_notes: dict[int, str] = {}
+        self.counts: dict[str, int] = {}
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                         reliability=ReliabilityPolicy.RELIABLE if gp('reliable') else ReliabilityPolicy.BEST_EFFORT)
+        self.create_subscription(Keypoints2D, 'keypoints', lambda m: self._queue.put(('kp', m)), qos)
+        self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info, 10)
+        self._kinematic = self.create_publisher(HumanMotion, 'motion/kinematic', 100)
+        self._status = self.create_publisher(TrackingStatus, 'motion/status', 100)
+        self.create_service(Trigger, 'reset_estimator', self._on_reset)
+        self._stop = threading.Event()
+        self._worker = threading.Thread(target=self._run, name='motion_estimator', daemon=True)
+        self._worker.start()
+        self.get_logger().info(
+            f'window {self.cfg.window}, stride {self.cfg.stride}, lookahead {self.cfg.lookahead}, '
+            f'T={self.cfg.sampler.steps}, s={self.cfg.sampler.guided}, physics {"on" if self.cfg.physics else "off"}')
+
+    # -- callbacks (ROS executor threads) ---------------------------------------------------------
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        info = {'k': list(msg.k), 'width': msg.width, 'height': msg.height}
+        self._queue.put(('camera', info))
+
+    def _on_reset(self, _req, resp):
+        self._queue.put(('reset', None))
+        resp.success, resp.message = True, 'estimator reset queued'
+        return resp
+
+    def destroy_node(self):
+        self._stop.set()
+        self._queue.put(('stop', None))
+        return super().destroy_node()
+
+    # -- worker ------------------------------------------------------------------------------------
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                kind, item = self._queue.get(timeout=0.05)
+            except queue.Empty:
+                if (self.estimator is not None and self.estimator.pending and self._last_input is not None
+                        and time.monotonic() - self._last_input > self.flush_after):
+                    self._guarded(lambda: self._emit(self.estimator.flush()))
+                continue
+            if kind == 'stop':
+                return
+            if kind == 'camera':
+                self._set_camera(item)
+            elif kind == 'reset':
+                self._guarded(lambda: self._emit(self.estimator.flush()) if self.estimator else None)
+                if self.estimator is not None:
+                    self.estimator.reset()
+            elif kind == 'kp':
+                self._last_input = time.monotonic()
+                self._guarded(lambda: self._on_keypoints(item), item.header)
+
+    def _guarded(self, fn, header=None) -> None:
+        try:
+            fn()
+        except (TimeoutError, RuntimeError) as err:
+            self.get_logger().error(f'tracker unavailable: {err}', throttle_duration_sec=2.0)
+            lost = self.estimator.pending if self.estimator is not None else 0
+            stamps = self.estimator._stamps[-lost:] if lost else []
+            for st in stamps:
+                self._publish_status(Header(stamp=st, frame_id=self.frame_id), False, 'tracker_unavailable', str(err))
+            if self.estimator is not None:
+                self.estimator._reset_buffers()
+            if header is not None and not any(st == header.stamp for st in stamps):
+                self._publish_status(header, False, 'tracker_unavailable', str(err))
+
+    def _set_camera(self, info: dict) -> None:
+        try:
+            camera = camera_from_info(info, self.rotation, self.position)
+        except MotionError as err:
+            self.get_logger().error(f'camera_info ignored: {err}', throttle_duration_sec=2.0)
+            return
+        self._camera = camera
+        if self.estimator is None:
+            self.estimator = SlidingWindowEstimator(self.models, self.humanoid, camera, self.cfg, self.backend,
+                                                    seed=self.seed)
+        else:
+            self.estimator.set_camera(camera)
+
+    def _on_keypoints(self, msg: Keypoints2D) -> None:
+        x, y, c, size, stamp = keypoints_msg_to_arrays(msg)
+        verdict = check_frame(msg.layout, x, y, c, size, stamp, self._last_stamp, CheckConfig(min_keypoints=1,
+                                                                                             min_confidence=0.05))
+        if verdict.reason in ('duplicate_stamp', 'out_of_order'):
+            self._publish_status(msg.header, False, verdict.reason, verdict.message)
+            return
+        self._last_stamp = stamp
+        if self.estimator is None:
+            self._publish_status(msg.header, False, 'no_camera_info', 'no camera_info received yet')
+            return
+        if verdict.ok:
+            kp = verdict.keypoints
+        else:
+            # no usable detection: the frame keeps its place in time and is filled in from its
+            # neighbours; its status says why
+            kp = np.full((17, 3), np.nan)
+            self._input_notes[stamp] = f'{verdict.reason}: {verdict.message}'
+            if verdict.reason != 'no_person':
+                self.get_logger().warning(f'frame {stamp} ns: {verdict.reason}: {verdict.message}',
+                                          throttle_duration_sec=1.0)
+        self._emit(self.estimator.push(msg.header.stamp, kp))
+
+    def _emit(self, frames) -> None:
+        for fr in frames:
+            header = Header(stamp=fr.stamp, frame_id=self.frame_id)
+            if fr.kinematic is not None:
+                self._kinematic.publish(self._motion_msg(header, fr.kinematic))
+            note = self._input_notes.pop(fr.stamp.sec * 1_000_000_000 + fr.stamp.nanosec, '')
+            self._publish_status(header, fr.success, fr.status, f'input {note}' if note else '')
+
+    def _publish_status(self, header, ok: bool, reason: str, message: str) -> None:
+        self.counts[reason] = self.counts.get(reason, 0) + 1
+        st = TrackingStatus()
+        st.header = header
+        st.success = bool(ok)
+        st.tracking_error = -1.0
+        st.reason = reason
+        st.message = message
+        self._status.publish(st)
+
+    def _motion_msg(self, header, qpos) -> HumanMotion:
+        from geometry_msgs.msg import Point
+        from physguide_physics.skeleton import JOINTS
+        joints, _ = self.estimator.kinematics(np.asarray(qpos)[None])
+        msg = HumanMotion()
+        msg.header = header
+        msg.joint_names = list(JOINTS)
+        msg.positions = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in joints[0]]
+        p = msg.root_pose
+        p.position.x, p.position.y, p.position.z = (float(v) for v in qpos[:3])
+        p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z = (float(v) for v in qpos[3:7])
+        msg.body_scale = float(self.humanoid.dims.height / 1.75)
+        return msg
+
+
+def main(args=None) -> int:
+    import sys
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    try:
+        with rclpy.init(args=args):
+            try:
+                node = MotionEstimatorNode()
+            except Exception as err:  # noqa: BLE001 - one line, no traceback
+                print(f'motion_estimator: failed to start: {err}', file=sys.stderr, flush=True)
+                return 1
+            rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,271 @@
+"""Physics-guided few-step sampling and the sliding-window estimator (ROS-free).
+
+:func:`guided_sample` is the paper's Sec. 3.4 on one window: x_T is a sample of the encoder's
+Gaussians N(mu, sigma) (Sec. 3.2); T reverse steps follow (:class:`.diffusion.MotionScheduler`,
+DDIM from the predicted x_0). In the last ``guided`` of them the tracker follows the current
+motion x_t, and the denoiser gets the tracked motion as its input together with the
+condition c_t (features, reprojection gradient of the tracked joints, success mask; see
+:mod:`.guidance`); the reverse step then starts from the tracked motion (Eq. 11). In the
+other steps the condition carries zeros. ``steps = 0`` returns the encoder sample itself.
+
+The tracker is a callback (:class:`TrackerBackend`): the in-process
+:class:`~physguide_physics.tracker.Tracker` (:class:`LocalTracker`) or the ``track_motion``
+service of a ``physics_tracker`` node. It simulates the window's uncommitted frames from its
+committed state; ``commit`` frames become final.
+
+:class:`SlidingWindowEstimator` streams: frames arrive one by one; once ``lookahead +
+stride`` frames are uncommitted (and at least a window's worth has arrived, or at the end), it
+estimates the last ``window`` frames and commits all but the newest ``lookahead``. Every
+pushed frame comes out exactly once, as a :class:`FinalFrame` with either a pose or a reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from physguide_physics.humanoid import Humanoid
+from physguide_physics.synth import Camera
+
+from .diffusion import MotionScheduler
+from .features import observation_features
+from .guidance import GRAD_DIM, condition, reprojection_gradient
+from .motion import SCALE, Kinematics, MotionCodec
+from .runtime import MotionModels
+
+
+@dataclass(frozen=True)
+class SamplerConfig:
+    """Reverse diffusion settings (the ablation's knobs)."""
+
+    steps: int = 5            #: T, reverse steps (0: the encoder sample alone)
+    guided: int = 3           #: s, physics-guided steps (the last s of the T)
+    gradient: bool = True     #: put the reprojection gradient in the condition (False: tracked motion only)
+    sample: bool = True       #: start from a sample of the encoder's Gaussians (False: their mean)
+
+
+@dataclass
+class TrackOutcome:
+    qpos: np.ndarray          #: (N, nq) simulated motion
+    success: np.ndarray       #: (N,) bool
+    contacts: list = field(default_factory=list)  #: (N,) per-frame contact lists (backend-specific)
+    reasons: list = field(default_factory=list)
+
+
+class TrackerBackend(Protocol):
+    def simulate(self, qpos: np.ndarray, commit: int, stamps: list) -> TrackOutcome:
+        """Simulate (N, nq) world qpos of the frames stamped ``stamps`` from the committed
+        state; commit (and publish) the first ``commit``."""
+    def reset(self) -> None: ...
+
+
+class LocalTracker:
+    """:class:`TrackerBackend` on an in-process tracker."""
+
+    def __init__(self, tracker):
+        self.tracker = tracker
+
+    def simulate(self, qpos: np.ndarray, commit: int, stamps: list | None = None) -> TrackOutcome:
+        res = self.tracker.simulate(qpos, commit=commit)
+        return TrackOutcome(res.qpos, res.success, res.contacts, res.reasons)
+
+    def reset(self) -> None:
+        self.tracker.reset()
+
+
+@dataclass
+class WindowInput:
+    """One window of observations: features (H, 55), normalized keypoints (H, 17, 3)."""
+
+    features: np.ndarray
+    keypoints: np.ndarray
+
+
+def guided_sample(models: MotionModels, window: WindowInput, camera: Camera, codec: MotionCodec,
+                  kinematics: Kinematics, cfg: SamplerConfig, rng: np.random.Generator,
+                  track=None) -> np.ndarray:
+    """Denoised motion (H, D), denormalized, of one window.
+
+    ``track(qpos (H, nq)) -> TrackOutcome`` re-simulates the window (needed when
+    ``cfg.guided > 0``).
+    """
+    if cfg.guided > cfg.steps:
+        raise ValueError(f'guided steps ({cfg.guided}) cannot exceed steps ({cfg.steps})')
+    mu, sigma = models.encode(window.features)
+    x = mu + sigma * rng.standard_normal(mu.shape) if cfg.sample else mu
+    if cfg.steps == 0:
+        return models.denormalize(x)
+    sched = MotionScheduler(models.scheduler_config)
+    sched.set_timesteps(cfg.steps)
+    ts = sched.timesteps
+    plain = condition(window.features)
+    for i, t in enumerate(ts):
+        if i >= len(ts) - cfg.guided:
+            xd = models.denormalize(x)
+            scale = float(np.mean(xd[:, SCALE]))
+            out = track(codec.decode(xd, camera))
+            x_in = models.normalize(codec.encode(out.qpos, camera, scale=scale))
+            if cfg.gradient:
+                _, coco = kinematics(out.qpos)
+                grad = reprojection_gradient(camera.to_camera(coco), window.keypoints)
+            else:
+                grad = np.zeros((len(x), GRAD_DIM))
+            cond = condition(window.features, grad, out.success)
+        else:
+            x_in, cond = x, plain
+        x0 = models.denoise(x_in, int(t), cond)
+        noise = mu + sigma * rng.standard_normal(mu.shape) if models.scheduler_config.eta > 0 else None
+        x = sched.step(x0, int(t), x_in, noise).prev_sample
+    return models.denormalize(x)
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Streaming settings."""
+
+    window: int = 16          #: H, frames the networks see
+    stride: int = 4           #: new frames between estimates
+    lookahead: int = 4        #: newest frames left uncommitted after an estimate (future context)
+    physics: bool = True      #: commit through the tracker (False: output the kinematic estimate)
+    max_gap: int = 15         #: frames without a usable detection before the person counts as gone
+    sampler: SamplerConfig = field(default_factory=SamplerConfig)
+
+    def validate(self) -> None:
+        if self.stride < 1 or self.lookahead < 0 or self.window < 2:
+            raise ValueError('need stride >= 1, lookahead >= 0 and window >= 2')
+        if self.stride + self.lookahead > self.window:
+            raise ValueError(f'stride + lookahead ({self.stride + self.lookahead}) must not exceed the '
+                             f'window ({self.window})')
+
+
+@dataclass
+class FinalFrame:
+    """The estimator's verdict on one input frame."""
+
+    stamp: object
+    qpos: np.ndarray | None   #: (nq,) output pose (simulated when physics is on), None when there is none
+    kinematic: np.ndarray | None  #: (nq,) the denoised kinematic pose
+    success: bool             #: tracked successfully (always True without physics when a pose exists)
+    status: str               #: 'ok', 'tracking_failed', 'no_person', 'interpolated'
+    contacts: list = field(default_factory=list)
+
+
+class SlidingWindowEstimator:
+    """Streaming estimation over a sliding window; see the module docstring."""
+
+    def __init__(self, models: MotionModels, humanoid: Humanoid, camera: Camera, cfg: EstimatorConfig,
+                 tracker: TrackerBackend | None = None, seed: int = 0):
+        cfg.validate()
+        if cfg.physics and tracker is None:
+            raise ValueError('physics=True needs a tracker backend')
+        self.models, self.cfg, self.tracker = models, cfg, tracker
+        self.codec = MotionCodec(humanoid)
+        self.kinematics = Kinematics(humanoid)
+        self.camera = camera
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        self._reset_buffers()
+
+    def _reset_buffers(self) -> None:
+        self._stamps: list = []
+        self._keypoints: list = []
+        self._committed_qpos: list = []     # outputs of committed frames still in the window
+        self._n_committed = 0               # frames of the buffer that are final
+        self._gap = 0
+
+    def reset(self) -> None:
+        """Forget the track (the tracker's committed state too)."""
+        self._reset_buffers()
+        if self.tracker is not None:
+            self.tracker.reset()
+
+    def set_camera(self, camera: Camera) -> None:
+        self.camera = camera
+
+    @property
+    def pending(self) -> int:
+        """Frames pushed and not yet final."""
+        return len(self._stamps) - self._n_committed
+
+    def push(self, stamp, keypoints: np.ndarray) -> list[FinalFrame]:
+        """Add a frame ((17, 3) pixels and confidence; NaN or all-zero confidence: no detection)."""
+        kp = np.asarray(keypoints, dtype=np.float64).reshape(17, 3)
+        feats, _ = observation_features(kp[None], self.camera)
+        usable = bool(feats[0, -1] > 0)
+        out: list[FinalFrame] = []
+        if not usable:
+            self._gap += 1
+            if self._gap > self.cfg.max_gap:
+                # the person is gone: finish what is pending, report this frame, start afresh
+                out += self.flush()
+                out.append(FinalFrame(stamp, None, None, False, 'no_person'))
+                return out
+            if self.pending == 0 and not self._stamps:
+                out.append(FinalFrame(stamp, None, None, False, 'no_person'))
+                return out
+        else:
+            self._gap = 0
+        self._stamps.append(stamp)
+        self._keypoints.append(kp)
+        c = self.cfg
+        if self.pending >= c.lookahead + c.stride and len(self._stamps) >= c.window:
+            out += self._estimate(commit=self.pending - c.lookahead)
+        return out
+
+    def flush(self) -> list[FinalFrame]:
+        """Commit every pending frame (end of stream, or the person left); then start afresh."""
+        out = []
+        if self.pending > 0:
+            out = self._estimate(commit=self.pending)
+        self.reset()
+        return out
+
+    def _estimate(self, commit: int) -> list[FinalFrame]:
+        c = self.cfg
+        n = len(self._stamps)
+        start = max(0, n - c.window)
+        kp = np.stack(self._keypoints[start:])
+        feats, kp_norm = observation_features(kp, self.camera)
+        first_open = self._n_committed - start          # window index of the first pending frame
+        history = np.array(self._committed_qpos[len(self._committed_qpos) - first_open:]) if first_open else None
+
+        stamps = self._stamps[self._n_committed:]
+
+        def track(qpos):
+            res = self.tracker.simulate(qpos[first_open:], 0, stamps)
+            if first_open:
+                return TrackOutcome(np.concatenate([history, res.qpos]),
+                                    np.concatenate([np.ones(first_open, bool), res.success]))
+            return res
+        xd = guided_sample(self.models, WindowInput(feats, kp_norm), self.camera, self.codec, self.kinematics,
+                           c.sampler, self.rng, track if c.physics else None)
+        kin = self.codec.decode(xd, self.camera)[first_open:]
+        frames = []
+        if c.physics:
+            res = self.tracker.simulate(kin, commit, stamps)
+            for k in range(commit):
+                frames.append((res.qpos[k], kin[k], bool(res.success[k]),
+                               res.contacts[k] if res.contacts else []))
+        else:
+            frames = [(kin[k], kin[k], True, []) for k in range(commit)]
+        out = []
+        for k, (q, qk, ok, contacts) in enumerate(frames):
+            i = self._n_committed + k
+            detected = bool(feats[i - start, -1] > 0)
+            status = 'ok' if ok else 'tracking_failed'
+            if ok and not detected:
+                status = 'interpolated'
+            out.append(FinalFrame(self._stamps[i], q, qk, ok, status, contacts))
+            self._committed_qpos.append(q)
+        self._n_committed += commit
+        # keep only what the next window can see
+        keep = c.window
+        if len(self._stamps) > keep:
+            drop = len(self._stamps) - keep
+            drop = min(drop, self._n_committed)
+            del self._stamps[:drop], self._keypoints[:drop]
+            self._n_committed -= drop
+        self._committed_qpos = self._committed_qpos[-keep:]
+        return out
