@@ -18,7 +18,9 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <!-- mujoco==4.0.1: pip (see README) -->
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <!-- mujoco==4.0.1, mink==1.3.0 (with qpsolvers and daqp): pip (see README) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -9,6 +9,7 @@
     physguide data show <clip>
     physguide bench dds [--json out.json]
     physguide bench tracker [--json out.json]
+    physguide bench retarget [--json out.json]
     physguide demo [--out DIR]
 
 Every subcommand has ``--help``. ROS processes started from here use the
@@ -185,6 +186,21 @@ def cmd_bench_tracker(args) -> int:
     return 0
 
 
+def cmd_bench_retarget(args) -> int:
+    from physguide_physics.robot.bench import format_table, run
+    from physguide_physics.robot.mapping import RobotRetargetError
+    from physguide_physics.robot.retarget import RetargetConfig
+    try:
+        result = run(args.data, args.robots, clips=args.clips, progress=not args.no_progress,
+                     config=RetargetConfig(iterations=args.iterations))
+    except (FileNotFoundError, RobotRetargetError) as err:
+        return _err('physguide bench retarget', str(err))
+    print(format_table(result))
+    if args.json:
+        _write_json(args.json, result, 'wrote')
+    return 0
+
+
 def cmd_bench_dds(args) -> int:
     from .bench_dds import run_bench
     return run_bench(count=args.count, rate=args.rate, json_path=args.json)
@@ -287,6 +303,26 @@ def build_parser() -> argparse.ArgumentParser:
     bt.add_argument('--clips', nargs='+', help='only test clips whose id contains one of these')
     bt.add_argument('--no-progress', action='store_true')
     bt.set_defaults(func=cmd_bench_tracker)
+
+    br = besub.add_parser('retarget', help='robot retargeting (G1, H1) of the test split\'s ground-truth motion',
+                          description='Retarget every test-split clip of a built data set (the humanoid motion and '
+                                      'its contact labels) onto each robot, frame by frame as the robot_retargeter '
+                                      'node does, and print effector error, foot sliding during stance, limit '
+                                      'violations and solve time. Run physguide data build first.',
+                          epilog='JSON keys: clips; config (RetargetConfig fields); scales.<robot>/<body>.{leg, arm}; '
+                                 'robots.<robot>: model, joints, frames, effector_error_mm.{feet_mean, feet_p95, '
+                                 'hands_mean, hands_p95}, foot_sliding.{mean_mm_per_frame, max_mm_per_frame, '
+                                 'stance_drift_max_mm, stance_drift_p95_mm_worst_clip, and the same with filtered_ '
+                                 '(after the safety stage)}, limit_violations, velocity_violations, nan_frames, '
+                                 'pin_fallback_frames, solve_ms.{p50, p95, max, first_frame_ms_mean}, fps.')
+    br.add_argument('--data', default='build/data', help='built data set (default build/data)')
+    br.add_argument('--robots', nargs='+', default=['g1', 'h1'],
+                    help='shipped robot names or mapping YAML files (default: g1 h1)')
+    br.add_argument('--clips', nargs='+', help='only test clips whose id contains one of these')
+    br.add_argument('--iterations', type=int, default=3, help='QP steps per frame (default 3)')
+    br.add_argument('--json', help='also write the figures to this JSON file')
+    br.add_argument('--no-progress', action='store_true')
+    br.set_defaults(func=cmd_bench_retarget)
 
     dsub = _group(sub, 'data', 'motion capture data: build the data set, synthetic bags, pictures',
                   'Build the retargeted data set from BVH / ASF-AMC files, write synthetic observation bags, '

@@ -32,6 +32,9 @@ NODES: dict[str, NodeSpec] = {spec.executable: spec for spec in (
              'KeypointsCheckNode', 'validates 2D keypoints, converts layouts to coco17, one status per frame'),
     NodeSpec('physics_tracker', 'physguide_physics', 'physguide_physics.nodes.tracker_node',
              'TrackerNode', 'MuJoCo humanoid tracking reference motions: track_motion service, joint_states, contacts'),
+    NodeSpec('robot_retargeter', 'physguide_physics', 'physguide_physics.nodes.robot_retargeter_node',
+             'RobotRetargeterNode', 'retargets joint_states (+ root_pose, contacts) onto a robot (G1, H1, any MJCF): '
+                                    'robot/joint_states'),
 )}
 
 

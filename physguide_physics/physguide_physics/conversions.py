@@ -61,6 +61,32 @@ def joint_state(header, names, position, velocity) -> object:
     return msg
 
 
+def root_pose(header, qpos) -> object:
+    """geometry_msgs/PoseStamped of a free-floating base: qpos[:7] = x y z qw qx qy qz."""
+    from geometry_msgs.msg import PoseStamped
+    msg = PoseStamped()
+    msg.header = header
+    p, o = msg.pose.position, msg.pose.orientation
+    p.x, p.y, p.z = (float(v) for v in qpos[:3])
+    o.w, o.x, o.y, o.z = (float(v) for v in qpos[3:7])
+    return msg
+
+
+def pose_to_qpos(pose) -> np.ndarray:
+    """(7,) x y z qw qx qy qz of a geometry_msgs/Pose."""
+    p, o = pose.position, pose.orientation
+    return np.array([p.x, p.y, p.z, o.w, o.x, o.y, o.z], dtype=np.float64)
+
+
+FOOT_BODIES = (('left_ankle', 'left_foot'), ('right_ankle', 'right_foot'))
+
+
+def foot_contacts(msg) -> np.ndarray:
+    """(2,) bool: left and right foot (ankle or toe body) in contact, from a ContactArray."""
+    touching = {c.body_name for c in msg.contacts if c.in_contact}
+    return np.array([any(b in touching for b in side) for side in FOOT_BODIES])
+
+
 def skeleton_markers(header, joints: np.ndarray, contacts, ns: str = 'physguide') -> object:
     """MarkerArray: the simulated skeleton as lines and the contacts as spheres sized by force."""
     from geometry_msgs.msg import Point

@@ -174,3 +174,84 @@ def _forward(names, parents, offsets, channels, data, end_sites):
         rest[n_joints + k] = rest[p] + np.asarray(off)
     positions = np.concatenate([g_pos] + [e[:, None] for e in ends], axis=1) if ends else g_pos
     return positions, rest
+
+
+# --- writing -----------------------------------------------------------------------------------
+
+#: world (x forward, y left, z up) -> BVH axes (x left, y up, z forward): the usual Y-up BVH frame
+WORLD_TO_BVH = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+
+
+def matrix_to_zxy(rot: np.ndarray) -> np.ndarray:
+    """(..., 3) angles (rad) with ``rot = Rz(a) Rx(b) Ry(c)``: BVH channels ``Zrotation Xrotation
+    Yrotation`` (intrinsic, first listed outermost). Near b = +-90 degrees, c takes the twist."""
+    r = np.asarray(rot, dtype=np.float64)
+    b = np.arcsin(np.clip(r[..., 2, 1], -1.0, 1.0))
+    a = np.arctan2(-r[..., 0, 1], r[..., 1, 1])
+    c = np.arctan2(-r[..., 2, 0], r[..., 2, 2])
+    return np.stack([a, b, c], axis=-1)
+
+
+def write_bvh(path: str | Path, humanoid, qpos: np.ndarray, fps: float, unit: float = 0.01) -> Path:
+    """Write (F, nq) humanoid qpos as a BVH file (Y up, facing +Z, lengths in ``unit`` metres: cm).
+
+    The hierarchy is the humanoid's: one joint per body with its rest offset (the skeleton of
+    :mod:`physguide_physics.skeleton`, bodies named as there), end sites for the head top, the
+    hands and the toes; the root has position and rotation channels, every other joint
+    ``Zrotation Xrotation Yrotation``. :func:`read_bvh` reads it back to the humanoid's joint
+    positions (tested)."""
+    import mujoco
+
+    from ..humanoid import BODIES, tree_order
+    from ..skeleton import JOINTS, PARENTS
+    q = np.asarray(qpos, dtype=np.float64)
+    model = humanoid.model()
+    if q.ndim != 2 or q.shape[1] != model.nq:
+        raise MocapError(f'expected qpos (F, {model.nq}), got {q.shape}')
+    if not np.all(np.isfinite(q)):
+        raise MocapError('qpos has NaN or infinite values')
+    dims, scale = humanoid.dims, 1.0 / unit
+    order = tree_order()
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in order]
+    ends = {'head': np.array([0.0, 0.0, 0.13 * dims.height]),
+            'left_wrist': dims.offset('left_hand'), 'right_wrist': dims.offset('right_hand'),
+            'left_foot': np.array([0.045 * dims.height, 0.0, 0.0]),
+            'right_foot': np.array([0.045 * dims.height, 0.0, 0.0])}
+
+    def fmt(v):
+        return ' '.join(f'{x:.6f}' for x in WORLD_TO_BVH @ np.asarray(v) * scale)
+
+    lines = ['HIERARCHY']
+
+    def emit(name, depth):
+        pad = '  ' * depth
+        i = JOINTS.index(name)
+        if i == 0:
+            lines.extend([f'ROOT {name}', '{', f'  OFFSET {fmt(np.zeros(3))}',
+                          '  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation'])
+        else:
+            lines.extend([f'{pad}JOINT {name}', f'{pad}{{', f'{pad}  OFFSET {fmt(dims.offset(name))}',
+                          f'{pad}  CHANNELS 3 Zrotation Xrotation Yrotation'])
+        kids = [JOINTS[c] for c in range(len(JOINTS)) if PARENTS[c] == i and JOINTS[c] in BODIES]
+        for k in kids:
+            emit(k, depth + 1)
+        if name in ends:
+            lines.extend([f'{pad}  End Site', f'{pad}  {{', f'{pad}    OFFSET {fmt(ends[name])}', f'{pad}  }}'])
+        lines.append(f'{pad}}}')
+    emit('pelvis', 0)
+    lines += ['MOTION', f'Frames: {len(q)}', f'Frame Time: {1.0 / fps:.8f}']
+    data = mujoco.MjData(model)
+    parent_of = {b: JOINTS[PARENTS[JOINTS.index(b)]] for b in order[1:]}
+    index = {b: k for k, b in enumerate(order)}
+    for frame in q:
+        data.qpos[:] = frame
+        mujoco.mj_kinematics(model, data)
+        world = data.xmat[ids].reshape(-1, 3, 3)
+        row = [WORLD_TO_BVH @ data.xpos[ids[0]] * scale]
+        for k, b in enumerate(order):
+            local = world[k] if k == 0 else world[index[parent_of[b]]].T @ world[k]
+            row.append(np.rad2deg(matrix_to_zxy(WORLD_TO_BVH @ local @ WORLD_TO_BVH.T)))
+        lines.append(' '.join(f'{x:.6f}' for x in np.concatenate(row)))
+    path = Path(path)
+    path.write_text('\n'.join(lines) + '\n')
+    return path

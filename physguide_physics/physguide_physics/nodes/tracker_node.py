@@ -4,7 +4,8 @@ Service ``track_motion`` (physguide_msgs/TrackMotion): simulate the uncommitted 
 the committed state; with ``commit_frames`` = k > 0 the first k frames are committed and
 published: ``joint_states`` (sensor_msgs/JointState, URDF joint names), ``contacts``
 (physguide_msgs/ContactArray), ``tracking_status`` (physguide_msgs/TrackingStatus), ``markers``
-(visualization_msgs/MarkerArray) and, when tf2_ros is importable, the world -> pelvis
+(visualization_msgs/MarkerArray), ``root_pose`` (geometry_msgs/PoseStamped, the pelvis in the
+world, which joint_states does not carry) and, when tf2_ros is importable, the world -> pelvis
 transform. ``robot_description`` (std_msgs/String, latched) carries the URDF.
 Service ``reset`` (std_srvs/Trigger) forgets the committed state.
 """
@@ -19,6 +20,7 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from geometry_msgs.msg import PoseStamped
 from visualization_msgs.msg import MarkerArray
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
@@ -27,7 +29,7 @@ from std_srvs.srv import Trigger
 from physguide_msgs.msg import ContactArray, TrackingStatus
 from physguide_msgs.srv import TrackMotion
 
-from ..conversions import contact_array, joint_state, reference_from_request, skeleton_markers
+from ..conversions import contact_array, joint_state, reference_from_request, root_pose, skeleton_markers
 from ..humanoid import BodyDims, build_humanoid
 from ..skeleton import JOINTS
 from ..tracker import Tracker, TrackerConfig
@@ -86,6 +88,7 @@ class TrackerNode(Node):
         self._contacts = self.create_publisher(ContactArray, 'contacts', 100)
         self._status = self.create_publisher(TrackingStatus, 'tracking_status', 100)
         self._markers = self.create_publisher(MarkerArray, 'markers', 10)
+        self._root = self.create_publisher(PoseStamped, 'root_pose', 100)
         self._tf = None
         if gp('publish_tf').value:
             try:
@@ -152,6 +155,7 @@ class TrackerNode(Node):
             status.resets = self.resets
             status.reason = res.reasons[i]
             self._status.publish(status)
+            self._root.publish(root_pose(header, q))
             self._last_q = q
             if self._tf is not None:
                 self._tf.sendTransform(_root_transform(header, q))

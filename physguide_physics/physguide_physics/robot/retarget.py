@@ -13,10 +13,11 @@ targets for robot frames (:mod:`.mapping` says which):
 Orientations carry the rotation between the human's and the robot's frames in the rest pose
 (the mapping's ``rest_pose``), so the rest pose maps onto the rest pose. A posture task pulls
 toward ``rest_pose`` where tasks leave freedom. mink solves each step as a QP (solver daqp)
-with the robot's joint ranges (:class:`mink.ConfigurationLimit`) and velocity limits
-(:class:`mink.VelocityLimit`) as hard inequalities: a frame is ``iterations`` steps of
-``1 / (fps * iterations)`` s, warm-started from the previous frame, so a joint never moves faster
-than its limit. While the human foot is in contact, the robot's sole point is pinned, as an
+with the robot's joint ranges (:class:`mink.ConfigurationLimit`) and velocity limits as hard
+inequalities: a frame is at least ``iterations`` QP steps, warm-started from the previous frame,
+and all steps of a frame together move no joint further than its velocity limit times the frame
+period (:class:`FrameVelocityLimit`), so the output never moves a joint faster than its limit,
+however many steps a frame takes. While the human foot is in contact, the robot's sole point is pinned, as an
 equality constraint of the QP, where it touched down (on z = 0), so it does not slide; should
 that QP be infeasible the pins become heavy tasks for that step.
 """
@@ -27,9 +28,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import mink
 import numpy as np
 
-from ..humanoid import ANKLE_HEIGHT, Humanoid
+from ..humanoid import ANKLE_HEIGHT, BodyDims, Humanoid
 from .mapping import (SIDES, RobotMapping, RobotModelError, RobotRetargetError, load_mapping,
                       load_robot_spec, resolve_model_path)
 
@@ -39,12 +41,22 @@ HUMAN_BODIES = {'pelvis': 'pelvis', 'torso': 'spine3', 'head': 'head', 'left_foo
 EFFECTORS = ('left_foot', 'right_foot', 'left_hand', 'right_hand')
 
 
+def body_from_json(path: str | Path) -> BodyDims:
+    """The body dimensions of a ``bodies/<id>.json`` written by ``physguide data build``."""
+    import json
+    data = json.loads(Path(path).read_text())
+    return BodyDims(float(data['height']), float(data['mass']),
+                    {k: np.asarray(v, float) for k, v in data['offsets'].items()})
+
+
 @dataclass(frozen=True)
 class RetargetConfig:
     """Settings of :class:`RobotRetargeter` (the robot-specific ones are in the mapping)."""
 
     fps: float = 30.0               #: frame rate of the input (Hz); sets the per-frame velocity bound
-    iterations: int = 3             #: QP steps per frame
+    iterations: int = 3             #: QP steps per frame ...
+    max_iterations: int = 10        #: ... and up to this many while a stance pin is off by more than
+    pin_tolerance: float = 0.001    #: this (m), e.g. at touch-down
     first_iterations: int = 60      #: QP steps for the first frame (from the rest pose, no velocity bound)
     damping: float = 1e-3           #: Levenberg-Marquardt damping of every QP
     velocity_scale: float = 1.0     #: fraction of the mapping's velocity limits to allow
@@ -103,6 +115,33 @@ class _PointTask:
     def compute_qp_residual(self, configuration):
         err, jac = self.compute_error(configuration), self.compute_jacobian(configuration)
         return self.cost[:, None] * jac, self.cost * (-self.gain * err), 0.0
+
+
+class FrameVelocityLimit(mink.Limit):
+    """Hard bound on how far each joint moves within one frame, over all its QP steps:
+    ``|q + dq - q_start| <= v_max T`` per joint (T the frame period), so the velocity limit holds
+    between output frames whatever the number of steps."""
+
+    def __init__(self, nv: int, qadr: np.ndarray, vadr: np.ndarray, limit: np.ndarray):
+        self.qadr, self.limit = qadr, np.asarray(limit, float)
+        proj = np.zeros((len(vadr), nv))
+        proj[np.arange(len(vadr)), vadr] = 1.0
+        self.G = np.vstack([proj, -proj])
+        self.start = np.zeros(len(qadr))
+        self.period = 1.0
+
+    def begin(self, qpos: np.ndarray, period: float) -> None:
+        """Start a frame at ``qpos`` lasting ``period`` seconds."""
+        self.start = qpos[self.qadr].copy()
+        self.period = period
+
+    def compute_qp_inequalities(self, configuration, dt):
+        del dt   # the bound is per frame, not per step
+        moved = configuration.data.qpos[self.qadr] - self.start
+        room = self.limit * self.period
+        # never negative: float round-off must not make the QP infeasible
+        return mink.limits.Constraint(G=self.G, h=np.concatenate([np.maximum(room - moved, 0.0),
+                                                                  np.maximum(room + moved, 0.0)]))
 
 
 class HumanKinematics:
@@ -185,12 +224,11 @@ class RobotRetargeter:
                  config: RetargetConfig = RetargetConfig(), xml: str | None = None,
                  data_dir: str | Path | None = None):
         import mujoco
-        import mink
         self._mj, self._mink = mujoco, mink
         if not isinstance(mapping, RobotMapping):
             mapping = load_mapping(mapping)
-        if config.iterations < 1 or config.first_iterations < 1 or config.fps <= 0:
-            raise RobotRetargetError('iterations, first_iterations and fps must be positive')
+        if min(config.iterations, config.first_iterations, config.max_iterations) < 1 or config.fps <= 0:
+            raise RobotRetargetError('iterations, max_iterations, first_iterations and fps must be positive')
         if not 0 < config.velocity_scale <= 1:
             raise RobotRetargetError(f'velocity_scale must be in (0, 1], got {config.velocity_scale}')
         self.mapping, self.config, self.humanoid = mapping, config, humanoid
@@ -273,8 +311,7 @@ class RobotRetargeter:
         self.posture.set_target(self.rest_qpos)
         self.pins = {s: _PointTask(m, self.sites[f'{s}_foot']) for s in SIDES}
         self.limits = [mink.ConfigurationLimit(m)]
-        vel = {n: float(v) for n, v in zip(self.joint_names, self.velocity_limit)}
-        self.velocity_limits = mink.VelocityLimit(m, vel)
+        self.frame_velocity = FrameVelocityLimit(m.nv, self.qadr, self.vadr, self.velocity_limit)
         self.reset()
 
     # --- state -----------------------------------------------------------------------------------
@@ -366,27 +403,30 @@ class RobotRetargeter:
             self.tasks[f'{s}_foot'].set_position_cost(0.0 if self._pinned[s] else fm[f'{s}_foot'].position_cost)
         pins = [self.pins[s] for s in SIDES if self._pinned[s]]
         tasks = [*self.tasks.values(), self.posture]
-        n_iter = cfg.first_iterations if first else cfg.iterations
-        step_dt = dt / cfg.iterations
-        limits = self.limits if first else [*self.limits, self.velocity_limits]
+        least, most = ((cfg.first_iterations, cfg.first_iterations) if first
+                       else (cfg.iterations, max(cfg.iterations, cfg.max_iterations)))
+        self.frame_velocity.begin(conf.data.qpos, dt)
+        limits = self.limits if first else [*self.limits, self.frame_velocity]
         fallback = False
-        for _ in range(n_iter):
+        for it in range(most):
             for s in SIDES:
                 sh = conf.data.xpos[self.arm_bodies[s][0]]
                 role = f'{s}_hand'
                 self._set_target(role, sh + targets[role][0], targets[role][1])
             try:
-                vel = mink.solve_ik(conf, tasks, step_dt, solver='daqp', damping=cfg.damping, limits=limits,
+                vel = mink.solve_ik(conf, tasks, dt, solver='daqp', damping=cfg.damping, limits=limits,
                                     constraints=pins or None)
             except mink.NoSolutionFound:
                 fallback = True
                 for p in pins:
                     p.cost = np.full(3, cfg.pin_cost)
-                vel = mink.solve_ik(conf, [*tasks, *pins], step_dt, solver='daqp', damping=cfg.damping,
+                vel = mink.solve_ik(conf, [*tasks, *pins], dt, solver='daqp', damping=cfg.damping,
                                     limits=limits)
                 for p in pins:
                     p.cost = np.ones(3)
-            conf.integrate_inplace(vel, step_dt)
+            conf.integrate_inplace(vel, dt)
+            if it + 1 >= least and all(np.linalg.norm(p.compute_error(conf)) <= cfg.pin_tolerance for p in pins):
+                break
         q = conf.data.qpos
         q[self.qadr] = np.clip(q[self.qadr], self.lower, self.upper)    # float round-off at a limit
         conf.update()

@@ -5,7 +5,11 @@ Per output frame, in this order:
 1. a first-order low-pass per joint, ``y += a (q - y)`` with ``a = 1 - exp(-2 pi f_c dt)``
    (``f_c`` the cutoff in Hz; 0 turns it off). The default 8 Hz keeps human motion (most of it
    below 5 Hz) and takes out frame-to-frame jitter of the estimate; at 30 Hz input, ``a = 0.81``
-   and the added lag is about ``1 / (2 pi f_c)`` = 20 ms;
+   and the added lag is about ``1 / (2 pi f_c)`` = 20 ms. When the floating base pose is given
+   too, it goes through the same filter (position, and the quaternion by normalised
+   interpolation), so that the whole pose lags coherently: a foot pinned by the retargeter stays
+   pinned in the filtered pose, where filtering the joints alone would make it slide by the
+   base's speed times the lag;
 2. a velocity clamp: no joint moves more than ``v_max dt`` from the previous output;
 3. a clamp to the joint ranges (shrunk by ``margin``).
 
@@ -45,10 +49,12 @@ class SafetyFilter:
             raise ValueError('velocity limits must be positive and the cutoff not negative')
         self.config = config
         self.last: np.ndarray | None = None          #: last output
+        self.base: np.ndarray | None = None          #: last filtered base pose (x y z qw qx qy qz)
         self._smooth: np.ndarray | None = None       #: low-pass state
 
     def reset(self, q: np.ndarray | None = None) -> None:
         """Forget the state; with ``q``, start from it (clamped to the ranges)."""
+        self.base = None
         if q is None:
             self.last = self._smooth = None
         else:
@@ -59,15 +65,30 @@ class SafetyFilter:
         fc = self.config.cutoff_hz
         return 1.0 if fc <= 0 else float(1.0 - np.exp(-2.0 * np.pi * fc * dt))
 
-    def __call__(self, q: np.ndarray, dt: float) -> np.ndarray | None:
-        """The safe command for ``q`` after ``dt`` seconds; the held one when ``q`` is not finite."""
+    def __call__(self, q: np.ndarray, dt: float, base: np.ndarray | None = None) -> np.ndarray | None:
+        """The safe command for ``q`` after ``dt`` seconds; the held one when ``q`` is not finite.
+        ``base`` (7,): the floating base pose of the same frame, filtered alongside into :attr:`base`."""
         q = np.asarray(q, float)
         if q.shape != self.lower.shape or not np.all(np.isfinite(q)) or not np.isfinite(dt) or dt <= 0:
             return self.hold()
+        if base is not None:
+            base = np.asarray(base, float)
+            if base.shape != (7,) or not np.all(np.isfinite(base)):
+                return self.hold()
         if self.last is None:
             self.reset(q)
+            self.base = None if base is None else base.copy()
             return self.last.copy()
-        self._smooth = self._smooth + self.alpha(dt) * (q - self._smooth)
+        a = self.alpha(dt)
+        if base is not None:
+            if self.base is None:
+                self.base = base.copy()
+            else:
+                quat = base[3:] if float(base[3:] @ self.base[3:]) >= 0 else -base[3:]
+                self.base[:3] += a * (base[:3] - self.base[:3])
+                self.base[3:] += a * (quat - self.base[3:])
+                self.base[3:] /= np.linalg.norm(self.base[3:])
+        self._smooth = self._smooth + a * (q - self._smooth)
         step = np.clip(self._smooth - self.last, -self.velocity_limit * dt, self.velocity_limit * dt)
         self.last = np.clip(self.last + step, self.lower, self.upper)
         return self.last.copy()
