@@ -15,12 +15,18 @@ CORE_MODULES = [
     'physguide_physics.retarget',
     'physguide_physics.synth',
     'physguide_physics.dataset',
+    'physguide_physics.robot.mapping',
+    'physguide_physics.robot.retarget',
+    'physguide_physics.robot.safety',
+    'physguide_physics.robot.stream',
+    'physguide_physics.robot.bench',
     'physguide_bringup.rosenv',
     'physguide_bringup.paths',
     'physguide_bringup.graph',
     'physguide_bringup.registry',
     'physguide_bringup.bagio',
     'physguide_bringup.sample',
+    'physguide_bringup.export',
 ]
 
 BLOCK_ROS = '''

@@ -6,7 +6,8 @@
     physguide bag info <bag>
     physguide data build --mocap <dir> --out <dir> [--json report.json]
     physguide data synth --clip <id> --out <bag>
-    physguide data show <clip>
+    physguide data show <clip> [--robot g1]
+    physguide export --bag <bag> [--bvh out.bvh] [--robot-csv out.csv]
     physguide bench dds [--json out.json]
     physguide bench tracker [--json out.json]
     physguide bench retarget [--json out.json]
@@ -159,15 +160,45 @@ def cmd_data_synth(args) -> int:
 
 
 def cmd_data_show(args) -> int:
-    from .datatools import DataToolError, resolve_clip, show_clip
+    from physguide_physics.robot.mapping import RobotRetargetError
+
+    from .datatools import DataToolError, resolve_clip, show_clip, show_robot
     try:
         path = resolve_clip(args.clip, args.data)
-        out = args.out or str(Path(args.data) / 'show' / path.stem)
-        files = show_clip(path, out, frames=args.frames, video=not args.no_video)
-    except DataToolError as err:
+        if args.robot:
+            out = args.out or str(Path(args.data) / 'show' / f'{path.stem}_{Path(args.robot).stem}')
+            files = show_robot(path, args.data, out, robot=args.robot, frames=args.frames, video=not args.no_video,
+                               model=args.robot_model)
+        else:
+            out = args.out or str(Path(args.data) / 'show' / path.stem)
+            files = show_clip(path, out, frames=args.frames, video=not args.no_video)
+    except (DataToolError, RobotRetargetError) as err:
         return _err('physguide data show', str(err))
     for f in files:
         print(f)
+    return 0
+
+
+# --- export ----------------------------------------------------------------------
+
+def cmd_export(args) -> int:
+    from physguide_physics.humanoid import BodyDims, HumanoidError, build_humanoid
+    from physguide_physics.mocap.clip import MocapError
+    from physguide_physics.robot.mapping import RobotRetargetError
+    from physguide_physics.robot.retarget import body_from_json
+
+    from .bagio import BagError
+    from .export import ExportError, export_run
+    if not args.bvh and not args.robot_csv:
+        return _err('physguide export', 'give --bvh and/or --robot-csv', 2)
+    try:
+        dims = body_from_json(args.body) if args.body else BodyDims.standard(args.height)
+        lines = export_run(args.bag, build_humanoid(dims), bvh=args.bvh, robot_csv=args.robot_csv,
+                           robot=args.robot, model=args.robot_model, retarget=args.retarget)
+    except (ExportError, BagError, MocapError, RobotRetargetError, HumanoidError, OSError) as err:
+        return _err('physguide export', str(err))
+    for line in lines:
+        print(line)
     return 0
 
 
@@ -359,7 +390,27 @@ def build_parser() -> argparse.ArgumentParser:
     dw.add_argument('--out', help='output path without extension (default <data>/show/<clip>)')
     dw.add_argument('--frames', type=int, default=6, help='frames in the image strip (default 6)')
     dw.add_argument('--no-video', action='store_true', help='skip the mp4')
+    dw.add_argument('--robot', help='draw the humanoid beside this robot (g1, h1 or a mapping YAML), retargeted; '
+                    'the feet plot then shows the robot\'s soles')
+    dw.add_argument('--robot-model', help='robot MJCF for --robot (default: the mapping\'s, in the data folder)')
     dw.set_defaults(func=cmd_data_show)
+
+    ex = sub.add_parser('export', help='a recorded run as BVH (simulated human) and CSV (robot joint angles)',
+                        description='Read a recorded run (a bag with the physics_tracker\'s /joint_states, '
+                                    '/root_pose and /contacts, and /robot/joint_states when the robot_retargeter '
+                                    'ran) and write the simulated human motion as BVH (Y up, cm, our skeleton) '
+                                    'and the robot motion as CSV (time, stamp_ns, base pose, one column per '
+                                    'joint in rad): recorded robot commands when the bag has them, else the '
+                                    'human motion retargeted onto --robot.')
+    ex.add_argument('--bag', required=True, help='recorded run (bag directory)')
+    ex.add_argument('--bvh', help='BVH file to write')
+    ex.add_argument('--robot-csv', help='CSV file of robot joint angles to write')
+    ex.add_argument('--robot', default='g1', help='robot for --robot-csv when retargeting (g1, h1 or a mapping YAML)')
+    ex.add_argument('--robot-model', help='robot MJCF (default: the mapping\'s, in the data folder)')
+    ex.add_argument('--retarget', action='store_true', help='retarget even when the bag has /robot/joint_states')
+    ex.add_argument('--body', help='human body JSON (bodies/<id>.json) the run used; default: standard body')
+    ex.add_argument('--height', type=float, default=1.75, help='height of the standard body (m, default 1.75)')
+    ex.set_defaults(func=cmd_export)
 
     d = sub.add_parser('demo', help='run the main job on the embedded sample input',
                        description='Build (or reuse) the sample keypoint bag, play it through the node '

@@ -209,3 +209,119 @@ def show_clip(clip_path: str | Path, out: str | Path, frames: int = 6, video: bo
     plt.close(fig)
     written.append(feet)
     return written
+
+
+def _robot_silhouettes(model, data, center, size, scale, x_shift):
+    """(depth, polygon, colour) of every mesh and primitive geom of a robot, for painting far to near."""
+    import cv2
+    import mujoco
+    cam = np.array([-0.7, -0.7, 0.0])        # toward the viewer of :func:`_view`
+    shapes = []
+    for g in range(model.ngeom):
+        kind = int(model.geom_type[g])
+        if kind == int(mujoco.mjtGeom.mjGEOM_PLANE) or model.geom_rgba[g][3] == 0:
+            continue
+        rot, pos = data.geom_xmat[g].reshape(3, 3), data.geom_xpos[g]
+        if kind == int(mujoco.mjtGeom.mjGEOM_MESH):
+            mesh = model.geom_dataid[g]
+            start, n = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+            local = model.mesh_vert[start:start + n].astype(np.float64)
+        else:        # primitives: the corners of their bounding box
+            half = np.resize(model.geom_size[g], 3).astype(np.float64)
+            if kind in (int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE),
+                        int(mujoco.mjtGeom.mjGEOM_CYLINDER)):
+                r = half[0]
+                half = np.array([r, r, half[1] + (r if kind == int(mujoco.mjtGeom.mjGEOM_CAPSULE) else 0.0)]) \
+                    if kind != int(mujoco.mjtGeom.mjGEOM_SPHERE) else np.full(3, r)
+            local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+        world = local @ rot.T + pos
+        pts = _view(world, center, size, scale)
+        pts[:, 0] += x_shift
+        hull = cv2.convexHull(pts.astype(np.float32)).astype(np.int32)
+        rgba = model.geom_rgba[g]
+        if model.geom_matid[g] >= 0:
+            rgba = model.mat_rgba[model.geom_matid[g]]
+        shade = 0.55 + 0.45 * float(np.clip(rgba[:3].mean(), 0, 1))
+        colour = tuple(int(255 * shade * c) for c in (0.75, 0.62, 0.5))   # BGR: steel blue
+        shapes.append((float(pos @ cam), hull, colour))
+    shapes.sort(key=lambda s: s[0])
+    return shapes
+
+
+def show_robot(clip_path: str | Path, data_dir: str | Path, out: str | Path, robot: str = 'g1', frames: int = 6,
+               video: bool = True, model: str | None = None) -> list[Path]:
+    """Image strip (humanoid | retargeted robot), an mp4 of the clip and a plot of the robot's soles."""
+    import cv2
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    import mujoco
+    from physguide_physics.humanoid import build_humanoid
+    from physguide_physics.robot.retarget import RobotRetargeter, body_from_json
+    clip = load_clip(clip_path)
+    body = Path(data_dir) / 'bodies' / f'{clip["body"]}.json'
+    if not body.is_file():
+        raise DataToolError(f'{body}: body missing; rebuild the data set')
+    rt = RobotRetargeter(robot, build_humanoid(body_from_json(body)), model=model)
+    contacts = np.asarray(clip['contacts'], bool)
+    res = rt.retarget_clip(clip['qpos'].astype(np.float64), contacts)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    joints = clip['joints']
+    n = len(joints)
+    size = 320
+    height = float(max(np.max(joints[..., 2]), 1.9 * rt.leg_scale * float(joints[0, 0, 2])) + 0.2)
+    scale = size * 0.85 / max(height, 1.0)
+    data = mujoco.MjData(rt.model)
+
+    def panel(f):
+        img = np.full((size, 2 * size, 3), 255, np.uint8)
+        cv2.line(img, (0, int(size * 0.9)), (2 * size, int(size * 0.9)), (180, 180, 180), 1)
+        _draw_skeleton(img, _view(joints[f], joints[f, 0], size, scale), (30, 140, 60))
+        data.qpos[:] = res.qpos[f]
+        mujoco.mj_kinematics(rt.model, data)
+        center = res.qpos[f, :3].copy()
+        for _, hull, colour in _robot_silhouettes(rt.model, data, center, size, scale, size):
+            cv2.fillConvexPoly(img, hull, colour, cv2.LINE_AA)
+            cv2.polylines(img, [hull], True, (70, 70, 90), 1, cv2.LINE_AA)
+        for side in range(2):
+            if res.stance[f, side]:
+                q = _view(res.soles[f, side], center, size, scale)
+                cv2.circle(img, (int(q[0]) + size, int(q[1])), 8, (0, 0, 230), 2, cv2.LINE_AA)
+        cv2.putText(img, f'humanoid  frame {f}', (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (30, 140, 60), 1, cv2.LINE_AA)
+        cv2.putText(img, f'{rt.mapping.name} (red: pinned sole)', (size + 8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
+                    (120, 60, 40), 1, cv2.LINE_AA)
+        return img
+
+    picks = np.linspace(0, n - 1, frames).astype(int)
+    written = [out.with_suffix('.png')]
+    cv2.imwrite(str(written[0]), np.concatenate([panel(f) for f in picks], axis=0))
+    if video:
+        path = out.with_suffix('.mp4')
+        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'mp4v'), float(clip['fps']), (2 * size, size))
+        if writer.isOpened():
+            for f in range(n):
+                writer.write(panel(f))
+            writer.release()
+            written.append(path)
+    t = np.arange(n) / float(clip['fps'])
+    fig, axes = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+    for side, name, colour in ((0, 'left', 'tab:blue'), (1, 'right', 'tab:orange')):
+        axes[0].plot(t, res.soles[:, side, 2] * 100, color=colour, label=f'{name} robot sole height')
+        axes[0].fill_between(t, -1 - side, -0.5 - side, where=contacts[:, side], color=colour, alpha=0.8,
+                             step='mid', label=f'{name} human contact')
+        step = np.r_[0.0, np.linalg.norm(np.diff(res.soles[:, side, :2], axis=0), axis=1)] * 1000
+        axes[1].plot(t, np.where(contacts[:, side] & np.r_[False, contacts[:-1, side]], step, np.nan), color=colour,
+                     label=f'{name} sole slide in stance')
+    axes[0].set_ylabel('cm above floor')
+    axes[1].set_ylabel('mm per frame')
+    axes[1].set_xlabel('time (s)')
+    axes[0].set_title(f'{Path(clip_path).stem} on {rt.mapping.name}: robot soles and human contacts')
+    for ax in axes:
+        ax.legend(fontsize=8, ncol=4)
+    fig.tight_layout()
+    feet = out.with_name(out.stem + '_feet.png')
+    fig.savefig(feet, dpi=100)
+    plt.close(fig)
+    written.append(feet)
+    return written

@@ -7,8 +7,11 @@ targets for robot frames (:mod:`.mapping` says which):
   orientation as the human's;
 * torso (and head, where mapped): orientation as the human's upper trunk (head);
 * feet (sole points): position scaled by ``s_leg``, orientation as the human's foot;
-* hands (palm points): the robot's shoulder plus ``s_arm`` times the human's shoulder-to-palm
-  vector (``s_arm``: robot arm length over the human's); orientation as the human's hand.
+* hands (palm points), relative to the robot's torso (:class:`mink.RelativeFrameTask`, so that
+  a hand out of reach bends the arm, not the legs): the robot's shoulder plus ``s_arm`` times
+  the human's shoulder-to-palm vector, in the torso frame the human's torso orientation gives
+  (``s_arm``: robot arm length over the human's); orientation as the human's hand, relative to
+  the torso.
 
 Orientations carry the rotation between the human's and the robot's frames in the rest pose
 (the mapping's ``rest_pose``), so the rest pose maps onto the rest pose. A posture task pulls
@@ -304,9 +307,19 @@ class RobotRetargeter:
                            for role, sid in self.sites.items()}
 
         self.configuration = mink.Configuration(m, self.rest_qpos.copy())
-        self.tasks = {role: mink.FrameTask(f'physguide_{role}', 'site', position_cost=fm.position_cost,
-                                           orientation_cost=fm.orientation_cost, lm_damping=1.0)
-                      for role, fm in mapping.frames.items()}
+        torso = self.sites['torso']
+        rot_t, pos_t = data.site_xmat[torso].reshape(3, 3), data.site_xpos[torso]
+        #: shoulder positions in the robot's torso frame (rest pose; the shoulders hang on the torso)
+        self.shoulder_in_torso = {s: rot_t.T @ (data.xpos[self.arm_bodies[s][0]] - pos_t) for s in SIDES}
+        self.tasks = {}
+        for role, fm in mapping.frames.items():
+            if role.endswith('_hand'):
+                self.tasks[role] = mink.RelativeFrameTask(f'physguide_{role}', 'site', 'physguide_torso', 'site',
+                                                          position_cost=fm.position_cost,
+                                                          orientation_cost=fm.orientation_cost, lm_damping=1.0)
+            else:
+                self.tasks[role] = mink.FrameTask(f'physguide_{role}', 'site', position_cost=fm.position_cost,
+                                                  orientation_cost=fm.orientation_cost, lm_damping=1.0)
         self.posture = mink.PostureTask(m, cost=mapping.posture_cost)
         self.posture.set_target(self.rest_qpos)
         self.pins = {s: _PointTask(m, self.sites[f'{s}_foot']) for s in SIDES}
@@ -331,15 +344,17 @@ class RobotRetargeter:
 
     # --- targets ---------------------------------------------------------------------------------
 
-    def _targets(self, frames: dict) -> dict:
-        """Role -> (position, rotation) targets, hands without their shoulder term (added per step)."""
+    def _targets(self, frames: dict, shoulders: dict) -> dict:
+        """Role -> (position, rotation) targets: world, hands in the robot's torso frame."""
         out = {}
+        torso_rot = frames['torso'][1] @ self.rot_offset['torso']
         for role in self.mapping.frames:
             pos, rot = frames[role]
             target_rot = rot @ self.rot_offset[role]
             if role.endswith('_hand'):
                 side = role.split('_')[0]
-                out[role] = [self.arm_scale * (pos - self._shoulders[side]), target_rot]
+                rel = self.shoulder_in_torso[side] + torso_rot.T @ (self.arm_scale * (pos - shoulders[side]))
+                out[role] = [rel, torso_rot.T @ target_rot]
             else:
                 out[role] = [self.leg_scale * pos, target_rot]
         return out
@@ -369,12 +384,12 @@ class RobotRetargeter:
             raise RobotRetargetError(f'expected humanoid qpos of shape ({self.human.model.nq},), got {q_h.shape}')
         if not np.all(np.isfinite(q_h)):
             raise RobotRetargetError('humanoid qpos has NaN or infinite values')
-        frames, self._shoulders = self.human.frames(q_h)
+        frames, shoulders = self.human.frames(q_h)
         dt = 1.0 / cfg.fps
         if contacts is None:
             contacts = self.contacts_from_soles(frames, dt)
         contacts = np.asarray(contacts, bool).reshape(2)
-        targets = self._targets(frames)
+        targets = self._targets(frames, shoulders)
         conf = self.configuration
         first = not self._started
         if first:
@@ -396,8 +411,7 @@ class RobotRetargeter:
         for role, (pos, rot) in targets.items():
             if role.endswith('_foot') and self._pinned[role.split('_')[0]]:
                 rot = _yaw_only(rot)
-            if not role.endswith('_hand'):
-                self._set_target(role, pos, rot)
+            self._set_target(role, pos, rot)
         fm = self.mapping.frames
         for s in SIDES:
             self.tasks[f'{s}_foot'].set_position_cost(0.0 if self._pinned[s] else fm[f'{s}_foot'].position_cost)
@@ -409,10 +423,6 @@ class RobotRetargeter:
         limits = self.limits if first else [*self.limits, self.frame_velocity]
         fallback = False
         for it in range(most):
-            for s in SIDES:
-                sh = conf.data.xpos[self.arm_bodies[s][0]]
-                role = f'{s}_hand'
-                self._set_target(role, sh + targets[role][0], targets[role][1])
             try:
                 vel = mink.solve_ik(conf, tasks, dt, solver='daqp', damping=cfg.damping, limits=limits,
                                     constraints=pins or None)
@@ -438,13 +448,16 @@ class RobotRetargeter:
         return np.array([self.configuration.data.site_xpos[self.sites[f'{s}_foot']] for s in SIDES])
 
     def _effector_error(self, targets: dict) -> np.ndarray:
+        """Feet: world distance to the scaled target; hands: distance in the robot's torso frame."""
         d = self.configuration.data
+        torso = self.sites['torso']
+        rot_t, pos_t = d.site_xmat[torso].reshape(3, 3), d.site_xpos[torso]
         out = np.empty(len(EFFECTORS))
         for k, role in enumerate(EFFECTORS):
-            goal = targets[role][0]
+            pos = d.site_xpos[self.sites[role]]
             if role.endswith('_hand'):
-                goal = d.xpos[self.arm_bodies[role.split('_')[0]][0]] + goal
-            out[k] = np.linalg.norm(d.site_xpos[self.sites[role]] - goal)
+                pos = rot_t.T @ (pos - pos_t)
+            out[k] = np.linalg.norm(pos - targets[role][0])
         return out
 
     def retarget_clip(self, qpos: np.ndarray, contacts: np.ndarray | None = None) -> ClipRetarget:
