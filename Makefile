@@ -25,13 +25,15 @@ test: setup
 	@$(PY) -m pytest; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
-# one BLAS thread: the tracker figures are for one core
+# one BLAS thread: the tracker and retargeting figures are for one core
 bench: setup
 	@mkdir -p build/bench
 	$(PY) -m physguide_bringup.cli bench dds --json build/bench/dds.json
 	$(PY) -m physguide_bringup.cli data build --out build/data --no-progress > build/bench/data_build.txt
 	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 \
 	  $(PY) -m physguide_bringup.cli bench tracker --data build/data --json build/bench/tracker.json --no-progress
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 \
+	  $(PY) -m physguide_bringup.cli bench retarget --data build/data --json build/bench/retarget.json --no-progress
 
 clean:
 	rm -rf build

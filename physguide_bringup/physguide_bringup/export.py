@@ -14,7 +14,7 @@ import numpy as np
 
 from physguide_physics.conversions import FOOT_BODIES
 
-from .bagio import BagWriter, read_messages, typestore
+from .bagio import BagWriter, bag_summary, read_messages, typestore
 
 
 class ExportError(RuntimeError):
@@ -36,7 +36,10 @@ def read_run(bag: str | Path, prefix: str = '') -> dict:
     store = typestore()
     topics = {f'/{prefix}joint_states': 'joints', f'/{prefix}root_pose': 'root', f'/{prefix}contacts': 'contacts'}
     got = {'joints': {}, 'root': {}, 'contacts': {}}
-    for m in read_messages(bag, list(topics)):
+    present = {t.name for t in bag_summary(bag).topics}
+    if f'/{prefix}joint_states' not in present:
+        raise ExportError(f'{bag}: no /{prefix}joint_states topic (topics: {", ".join(sorted(present))})')
+    for m in read_messages(bag, [t for t in topics if t in present]):
         msg = store.deserialize_cdr(m.data, m.msgtype)
         kind = topics[m.topic]
         ns = _stamp_ns(msg.header)

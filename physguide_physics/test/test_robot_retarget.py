@@ -140,6 +140,13 @@ def test_walking_clip_on_g1_keeps_limits_and_planted_feet(tmp_path_factory):
     robot_travel = np.linalg.norm(res.qpos[-1, :2] - res.qpos[0, :2])
     assert human_travel > 1.0 and robot_travel == pytest.approx(rt.leg_scale * human_travel, rel=0.1)
     assert np.median(res.effector_error[:, 2:]) < 0.04
+    # the picture: humanoid beside the robot (what physguide data show --robot draws)
+    import cv2
+    from physguide_bringup.datatools import show_robot
+    files = show_robot(out / 'clips' / f'{WALK}.npz', out, out / 'show' / 'walk_g1', robot='g1', frames=2,
+                       video=False)
+    strip = cv2.imread(str(files[0]))
+    assert strip.shape == (2 * 320, 640, 3) and strip[:, 320:].std() > 5 and files[1].stat().st_size > 10_000
     # NaN input is refused, not passed on
     from physguide_physics.robot.mapping import RobotRetargetError
     bad = clip['qpos'][0].astype(np.float64)
