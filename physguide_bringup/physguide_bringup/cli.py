@@ -35,6 +35,7 @@ def _err(prog: str, msg: str, code: int = 1) -> int:
 
 def _write_json(path: str, obj, label: str) -> None:
     import json
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     with open(path, 'w') as f:
         json.dump(obj, f, indent=1)
     print(f'{label}: {path}')
