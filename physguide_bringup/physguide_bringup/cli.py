@@ -6,9 +6,11 @@
     physguide bag info <bag>
     physguide data build --mocap <dir> --out <dir> [--json report.json]
     physguide data synth --clip <id> --out <bag>
-    physguide data show <clip>
+    physguide data show <clip> [--robot g1]
+    physguide export --bag <bag> [--bvh out.bvh] [--robot-csv out.csv]
     physguide bench dds [--json out.json]
     physguide bench tracker [--json out.json]
+    physguide bench retarget [--json out.json]
     physguide demo [--out DIR]
 
 Every subcommand has ``--help``. ROS processes started from here use the
@@ -33,6 +35,7 @@ def _err(prog: str, msg: str, code: int = 1) -> int:
 
 def _write_json(path: str, obj, label: str) -> None:
     import json
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     with open(path, 'w') as f:
         json.dump(obj, f, indent=1)
     print(f'{label}: {path}')
@@ -158,15 +161,45 @@ def cmd_data_synth(args) -> int:
 
 
 def cmd_data_show(args) -> int:
-    from .datatools import DataToolError, resolve_clip, show_clip
+    from physguide_physics.robot.mapping import RobotRetargetError
+
+    from .datatools import DataToolError, resolve_clip, show_clip, show_robot
     try:
         path = resolve_clip(args.clip, args.data)
-        out = args.out or str(Path(args.data) / 'show' / path.stem)
-        files = show_clip(path, out, frames=args.frames, video=not args.no_video)
-    except DataToolError as err:
+        if args.robot:
+            out = args.out or str(Path(args.data) / 'show' / f'{path.stem}_{Path(args.robot).stem}')
+            files = show_robot(path, args.data, out, robot=args.robot, frames=args.frames, video=not args.no_video,
+                               model=args.robot_model)
+        else:
+            out = args.out or str(Path(args.data) / 'show' / path.stem)
+            files = show_clip(path, out, frames=args.frames, video=not args.no_video)
+    except (DataToolError, RobotRetargetError) as err:
         return _err('physguide data show', str(err))
     for f in files:
         print(f)
+    return 0
+
+
+# --- export ----------------------------------------------------------------------
+
+def cmd_export(args) -> int:
+    from physguide_physics.humanoid import BodyDims, HumanoidError, build_humanoid
+    from physguide_physics.mocap.clip import MocapError
+    from physguide_physics.robot.mapping import RobotRetargetError
+    from physguide_physics.robot.retarget import body_from_json
+
+    from .bagio import BagError
+    from .export import ExportError, export_run
+    if not args.bvh and not args.robot_csv:
+        return _err('physguide export', 'give --bvh and/or --robot-csv', 2)
+    try:
+        dims = body_from_json(args.body) if args.body else BodyDims.standard(args.height)
+        lines = export_run(args.bag, build_humanoid(dims), bvh=args.bvh, robot_csv=args.robot_csv,
+                           robot=args.robot, model=args.robot_model, retarget=args.retarget)
+    except (ExportError, BagError, MocapError, RobotRetargetError, HumanoidError, OSError) as err:
+        return _err('physguide export', str(err))
+    for line in lines:
+        print(line)
     return 0
 
 
@@ -179,6 +212,21 @@ def cmd_bench_tracker(args) -> int:
         result = run(args.data, conds, clips=args.clips, progress=not args.no_progress)
     except (FileNotFoundError, ValueError) as err:
         return _err('physguide bench tracker', str(err))
+    print(format_table(result))
+    if args.json:
+        _write_json(args.json, result, 'wrote')
+    return 0
+
+
+def cmd_bench_retarget(args) -> int:
+    from physguide_physics.robot.bench import format_table, run
+    from physguide_physics.robot.mapping import RobotRetargetError
+    from physguide_physics.robot.retarget import RetargetConfig
+    try:
+        result = run(args.data, args.robots, clips=args.clips, progress=not args.no_progress,
+                     config=RetargetConfig(iterations=args.iterations))
+    except (FileNotFoundError, RobotRetargetError) as err:
+        return _err('physguide bench retarget', str(err))
     print(format_table(result))
     if args.json:
         _write_json(args.json, result, 'wrote')
@@ -381,6 +429,26 @@ def build_parser() -> argparse.ArgumentParser:
     bt.add_argument('--no-progress', action='store_true')
     bt.set_defaults(func=cmd_bench_tracker)
 
+    br = besub.add_parser('retarget', help='robot retargeting (G1, H1) of the test split\'s ground-truth motion',
+                          description='Retarget every test-split clip of a built data set (the humanoid motion and '
+                                      'its contact labels) onto each robot, frame by frame as the robot_retargeter '
+                                      'node does, and print effector error, foot sliding during stance, limit '
+                                      'violations and solve time. Run physguide data build first.',
+                          epilog='JSON keys: clips; config (RetargetConfig fields); scales.<robot>/<body>.{leg, arm}; '
+                                 'robots.<robot>: model, joints, frames, effector_error_mm.{feet_mean, feet_p95, '
+                                 'hands_mean, hands_p95}, foot_sliding.{mean_mm_per_frame, max_mm_per_frame, '
+                                 'stance_drift_max_mm, stance_drift_p95_mm_worst_clip, and the same with filtered_ '
+                                 '(after the safety stage)}, limit_violations, velocity_violations, nan_frames, '
+                                 'pin_fallback_frames, solve_ms.{p50, p95, max, first_frame_ms_mean}, fps.')
+    br.add_argument('--data', default='build/data', help='built data set (default build/data)')
+    br.add_argument('--robots', nargs='+', default=['g1', 'h1'],
+                    help='shipped robot names or mapping YAML files (default: g1 h1)')
+    br.add_argument('--clips', nargs='+', help='only test clips whose id contains one of these')
+    br.add_argument('--iterations', type=int, default=3, help='QP steps per frame (default 3)')
+    br.add_argument('--json', help='also write the figures to this JSON file')
+    br.add_argument('--no-progress', action='store_true')
+    br.set_defaults(func=cmd_bench_retarget)
+
     dsub = _group(sub, 'data', 'motion capture data: build the data set, synthetic bags, pictures',
                   'Build the retargeted data set from BVH / ASF-AMC files, write synthetic observation bags, '
                   'and draw clips.', '<data command>')
@@ -416,6 +484,9 @@ def build_parser() -> argparse.ArgumentParser:
     dw.add_argument('--out', help='output path without extension (default <data>/show/<clip>)')
     dw.add_argument('--frames', type=int, default=6, help='frames in the image strip (default 6)')
     dw.add_argument('--no-video', action='store_true', help='skip the mp4')
+    dw.add_argument('--robot', help='draw the humanoid beside this robot (g1, h1 or a mapping YAML), retargeted; '
+                    'the feet plot then shows the robot\'s soles')
+    dw.add_argument('--robot-model', help='robot MJCF for --robot (default: the mapping\'s, in the data folder)')
     dw.set_defaults(func=cmd_data_show)
 
     tsub = _group(sub, 'train', 'train the encoder and the denoiser, export them to ONNX',
@@ -477,6 +548,23 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument('--workers', type=int, default=2, help='processes (default 2)')
     ev.add_argument('--no-progress', action='store_true')
     ev.set_defaults(func=cmd_eval)
+
+    ex = sub.add_parser('export', help='a recorded run as BVH (simulated human) and CSV (robot joint angles)',
+                        description='Read a recorded run (a bag with the physics_tracker\'s /joint_states, '
+                                    '/root_pose and /contacts, and /robot/joint_states when the robot_retargeter '
+                                    'ran) and write the simulated human motion as BVH (Y up, cm, our skeleton) '
+                                    'and the robot motion as CSV (time, stamp_ns, base pose, one column per '
+                                    'joint in rad): recorded robot commands when the bag has them, else the '
+                                    'human motion retargeted onto --robot.')
+    ex.add_argument('--bag', required=True, help='recorded run (bag directory)')
+    ex.add_argument('--bvh', help='BVH file to write')
+    ex.add_argument('--robot-csv', help='CSV file of robot joint angles to write')
+    ex.add_argument('--robot', default='g1', help='robot for --robot-csv when retargeting (g1, h1 or a mapping YAML)')
+    ex.add_argument('--robot-model', help='robot MJCF (default: the mapping\'s, in the data folder)')
+    ex.add_argument('--retarget', action='store_true', help='retarget even when the bag has /robot/joint_states')
+    ex.add_argument('--body', help='human body JSON (bodies/<id>.json) the run used; default: standard body')
+    ex.add_argument('--height', type=float, default=1.75, help='height of the standard body (m, default 1.75)')
+    ex.set_defaults(func=cmd_export)
 
     d = sub.add_parser('demo', help='run the main job on the embedded sample input',
                        description='Build (or reuse) the sample keypoint bag, play it through the node '

@@ -34,6 +34,9 @@ NODES: dict[str, NodeSpec] = {spec.executable: spec for spec in (
              'MotionEstimatorNode', 'keypoints + camera_info -> physics-guided diffusion over a sliding window'),
     NodeSpec('physics_tracker', 'physguide_physics', 'physguide_physics.nodes.tracker_node',
              'TrackerNode', 'MuJoCo humanoid tracking reference motions: track_motion service, joint_states, contacts'),
+    NodeSpec('robot_retargeter', 'physguide_physics', 'physguide_physics.nodes.robot_retargeter_node',
+             'RobotRetargeterNode', 'retargets joint_states (+ root_pose, contacts) onto a robot (G1, H1, any MJCF): '
+                                    'robot/joint_states'),
 )}
 
 
