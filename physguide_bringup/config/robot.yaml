@@ -49,7 +49,7 @@ robot_retargeter:
     fps: 30.0
     iterations: 3           # QP steps per frame (more while a stance pin is off by > 1 mm)
     velocity_scale: 1.0     # fraction of the mapping's joint velocity limits
-    cutoff_hz: 8.0          # low-pass per joint (Hz); 0: off
+    cutoff_hz: 8.0          # low-pass on the human pose before the solver (Hz); 0: off
     limit_margin: 0.0       # rad kept clear of the joint limits
     use_root_pose: true
     use_contacts: true

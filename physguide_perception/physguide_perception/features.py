@@ -5,7 +5,7 @@ place and size in the full image go in too, in normalized image coordinates (pix
 principal point, over the focal length), so that the root's translation in the camera frame can
 be recovered from them.
 
-Per frame, :data:`FEATURE_DIM` = 55 values:
+Per frame, :data:`FEATURE_DIM` = 56 values:
 
 ====== ===== ============================================================================
 slice  size  meaning
@@ -14,9 +14,11 @@ slice  size  meaning
 34:51  17    confidence (0 where the keypoint is missing, NaN or below ``min_confidence``)
 51:54  3     box centre (bx, by) and log box size, normalized image coordinates
 54     1     1 when the frame has a usable detection (at least ``min_keypoints`` keypoints)
+55     1     known body scale minus 1 (height / 1.75 m - 1; the user states the height), which
+             resolves the size / distance ambiguity of a monocular view
 ====== ===== ============================================================================
 
-A frame without a usable detection is all zeros (its flag included).
+A frame without a usable detection is all zeros except the body scale.
 """
 
 from __future__ import annotations
@@ -25,7 +27,9 @@ import numpy as np
 
 from physguide_physics.synth import Camera
 
-FEATURE_DIM = 55
+FEATURE_DIM = 56
+#: Index of the usable-detection flag.
+VALID = 54
 MIN_CONFIDENCE = 0.05
 MIN_KEYPOINTS = 4
 
@@ -39,11 +43,12 @@ def usable(keypoints: np.ndarray, min_confidence: float = MIN_CONFIDENCE,
     return ok
 
 
-def observation_features(keypoints: np.ndarray, camera: Camera,
+def observation_features(keypoints: np.ndarray, camera: Camera, body_scale: float = 1.0,
                          min_confidence: float = MIN_CONFIDENCE,
                          min_keypoints: int = MIN_KEYPOINTS) -> tuple[np.ndarray, np.ndarray]:
-    """(F, 17, 3) pixel keypoints with confidence -> features (F, 55) and normalized keypoints
-    (F, 17, 3): normalized image coordinates and a weight (the confidence, 0 where unused)."""
+    """(F, 17, 3) pixel keypoints with confidence -> features (F, 56) and normalized keypoints
+    (F, 17, 3): normalized image coordinates and a weight (the confidence, 0 where unused).
+    ``body_scale``: the person's height / 1.75 m."""
     kp = np.asarray(keypoints, dtype=np.float64)
     if kp.ndim != 3 or kp.shape[1:] != (17, 3):
         raise ValueError(f'keypoints must be (F, 17, 3), got {kp.shape}')
@@ -52,6 +57,7 @@ def observation_features(keypoints: np.ndarray, camera: Camera,
     uv = camera.normalize(np.nan_to_num(kp[..., :2]))
     w = np.where(ok, np.nan_to_num(kp[..., 2]), 0.0)
     feats = np.zeros((n, FEATURE_DIM))
+    feats[:, 55] = body_scale - 1.0
     frames = ok.any(axis=1)
     for f in np.flatnonzero(frames):
         p = uv[f, ok[f]]
@@ -64,6 +70,6 @@ def observation_features(keypoints: np.ndarray, camera: Camera,
         feats[f, 34:51] = w[f]
         feats[f, 51:53] = centre
         feats[f, 53] = np.log(size)
-        feats[f, 54] = 1.0
+        feats[f, VALID] = 1.0
     norm = np.concatenate([np.where(ok[..., None], uv, 0.0), w[..., None]], axis=-1)
     return feats, norm

@@ -40,7 +40,7 @@ def reprojection_gradient(coco_cam: np.ndarray, keypoints_norm: np.ndarray) -> n
 
 def condition(features: np.ndarray, gradient: np.ndarray | None = None,
               success: np.ndarray | None = None) -> np.ndarray:
-    """(H, 55) features [+ (H, 51) gradient, (H,) success] -> (H, CONDITION_DIM) c_t.
+    """(H, 56) features [+ (H, 51) gradient, (H,) success] -> (H, CONDITION_DIM) c_t.
 
     Without ``success`` (a step without physics) gradient and mask are zero; the gradient of
     frames that were not tracked successfully is zeroed.

@@ -71,7 +71,7 @@ class MotionModels:
 
     # -- networks -----------------------------------------------------------------------------
     def encode_raw(self, features: np.ndarray):
-        """(1, H, 55) float32 -> mean, log_std (1, H, D)."""
+        """(1, H, 56) float32 -> mean, log_std (1, H, D)."""
         return self.encoder.run(None, {'features': np.ascontiguousarray(features, np.float32)})
 
     def denoise_raw(self, x_t: np.ndarray, t: np.ndarray, condition: np.ndarray) -> np.ndarray:
@@ -81,7 +81,7 @@ class MotionModels:
                                         'condition': np.ascontiguousarray(condition, np.float32)})[0]
 
     def encode(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(H, 55) features -> mean and standard deviation (H, D) over normalized x."""
+        """(H, 56) features -> mean and standard deviation (H, D) over normalized x."""
         f = np.asarray(features)
         if f.ndim != 2 or f.shape[1] != FEATURE_DIM:
             raise ValueError(f'features must be (H, {FEATURE_DIM}), got {f.shape}')

@@ -30,7 +30,7 @@ from physguide_physics.humanoid import Humanoid
 from physguide_physics.synth import Camera
 
 from .diffusion import MotionScheduler
-from .features import observation_features
+from .features import VALID, observation_features
 from .guidance import GRAD_DIM, condition, reprojection_gradient
 from .motion import SCALE, Kinematics, MotionCodec
 from .runtime import MotionModels
@@ -77,7 +77,7 @@ class LocalTracker:
 
 @dataclass
 class WindowInput:
-    """One window of observations: features (H, 55), normalized keypoints (H, 17, 3)."""
+    """One window of observations: features (H, 56), normalized keypoints (H, 17, 3)."""
 
     features: np.ndarray
     keypoints: np.ndarray
@@ -162,6 +162,7 @@ class SlidingWindowEstimator:
             raise ValueError('physics=True needs a tracker backend')
         self.models, self.cfg, self.tracker = models, cfg, tracker
         self.codec = MotionCodec(humanoid)
+        self.body_scale = self.codec.scale
         self.kinematics = Kinematics(humanoid)
         self.camera = camera
         self.seed = seed
@@ -192,8 +193,8 @@ class SlidingWindowEstimator:
     def push(self, stamp, keypoints: np.ndarray) -> list[FinalFrame]:
         """Add a frame ((17, 3) pixels and confidence; NaN or all-zero confidence: no detection)."""
         kp = np.asarray(keypoints, dtype=np.float64).reshape(17, 3)
-        feats, _ = observation_features(kp[None], self.camera)
-        usable = bool(feats[0, -1] > 0)
+        feats, _ = observation_features(kp[None], self.camera, self.body_scale)
+        usable = bool(feats[0, VALID] > 0)
         out: list[FinalFrame] = []
         if not usable:
             self._gap += 1
@@ -227,7 +228,7 @@ class SlidingWindowEstimator:
         n = len(self._stamps)
         start = max(0, n - c.window)
         kp = np.stack(self._keypoints[start:])
-        feats, kp_norm = observation_features(kp, self.camera)
+        feats, kp_norm = observation_features(kp, self.camera, self.body_scale)
         first_open = self._n_committed - start          # window index of the first pending frame
         history = np.array(self._committed_qpos[len(self._committed_qpos) - first_open:]) if first_open else None
 
@@ -253,7 +254,7 @@ class SlidingWindowEstimator:
         out = []
         for k, (q, qk, ok, contacts) in enumerate(frames):
             i = self._n_committed + k
-            detected = bool(feats[i - start, -1] > 0)
+            detected = bool(feats[i - start, VALID] > 0)
             status = 'ok' if ok else 'tracking_failed'
             if ok and not detected:
                 status = 'interpolated'

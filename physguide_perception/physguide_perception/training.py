@@ -5,10 +5,12 @@ Every epoch of the encoder re-draws the observations: a random camera per window
 (:class:`~physguide_physics.synth.CameraSampler`) and the detector-error model
 (:class:`~physguide_physics.synth.DetectorErrorModel`), seeded by the config's seed and the epoch.
 
-Encoder losses (the paper's Eq. 4 to 9), on a reparameterised sample x = mu + sigma n:
-motion (normalized x), shape (body scale), joints (pelvis-relative joint positions in the camera
-frame, forward kinematics of the scaled standard body), reprojection (COCO sites against the
-detections, confidence-weighted, per-keypoint error capped), and KL to N(0, I).
+Encoder losses (the paper's Eq. 4 to 9): motion (normalized x, on a reparameterised sample
+x = mu + sigma n), shape (body scale), joints (pelvis-relative joint positions in the camera
+frame, forward kinematics of the window's body), reprojection (COCO sites against the
+detections, confidence-weighted, per-keypoint error capped), all three on the mean, and KL to
+N(0, I); plus a Gaussian likelihood term on x, so that sigma says how far mu is off (with the
+sample loss alone sigma collapses to nothing, and Eq. 10's noise with it).
 
 Denoiser (Eq. 13, 14): x_0 loss plus the same joint and reprojection losses on the prediction.
 The tracker in the loop is expensive, so it runs once, before training, over a cache of windows
@@ -60,7 +62,7 @@ class EncoderTrainConfig:
 
     window: int = 16                 #: frames per window (H)
     window_stride: int = 8           #: start of one training window every this many frames
-    epochs: int = 30
+    epochs: int = 40
     batch: int = 16
     lr: float = 1e-3
     weight_decay: float = 1e-5
@@ -69,6 +71,7 @@ class EncoderTrainConfig:
     w_joint: float = 400.0           #: Eq. 7, m^2 (1 / (5 cm)^2)
     w_reproj: float = 1000.0         #: Eq. 8, normalized image coordinates squared
     w_kl: float = 1e-3               #: Eq. 9
+    w_nll: float = 0.1               #: Gaussian likelihood of x under N(mu, sigma): keeps sigma calibrated
     reproj_cap: float = 0.1          #: per-keypoint reprojection error cap (normalized coordinates)
     seed: int = 0
     max_clips: int = 0               #: use at most this many training clips (0: all; smoke runs)
@@ -162,7 +165,7 @@ class WindowData:
             sl = slice(s, s + self.window)
             cam = cameras.sample(rng, c['qpos'][s, :3])
             obs = observe(c['coco'][sl], cam, rng, detector)
-            feats, kp = observation_features(obs.keypoints, cam)
+            feats, kp = observation_features(obs.keypoints, cam, c['height'] / REFERENCE_HEIGHT)
             out['features'].append(feats)
             out['keypoints'].append(kp)
             out['x'].append(self.codec.encode(c['qpos'][sl], cam, scale=c['height'] / REFERENCE_HEIGHT))
@@ -348,13 +351,15 @@ def encoder_losses(model: Encoder, batch: dict, fk: TorchKinematics, cfg: Encode
     std = log_std.exp()
     x = mean + std * torch.randn_like(std) if sample else mean
     l_motion = ((x - batch['x']) ** 2).mean()
+    l_nll = (0.5 * ((batch['x'] - mean) / std) ** 2 + log_std).mean()
     scale_gt = fk.denorm(batch['x'])[..., SCALE]
-    l_shape = ((fk.denorm(x)[..., SCALE] - scale_gt) ** 2).mean()
-    kin = kinematic_losses(x, batch, fk, cfg.w_joint, cfg.w_reproj, cfg.reproj_cap)
+    l_shape = ((fk.denorm(mean)[..., SCALE] - scale_gt) ** 2).mean()
+    kin = kinematic_losses(mean, batch, fk, cfg.w_joint, cfg.w_reproj, cfg.reproj_cap)
     l_kl = 0.5 * (mean ** 2 + std ** 2 - 1.0 - 2.0 * log_std).mean()
-    total = cfg.w_motion * l_motion + cfg.w_shape * l_shape + kin['joint'] + kin['reproj'] + cfg.w_kl * l_kl
-    return {'total': total, 'motion': l_motion, 'shape': l_shape, 'joint': kin['joint'], 'reproj': kin['reproj'],
-            'kl': l_kl, 'mpjpe_mm': kin['mpjpe_mm']}
+    total = (cfg.w_motion * l_motion + cfg.w_nll * l_nll + cfg.w_shape * l_shape + kin['joint'] + kin['reproj']
+             + cfg.w_kl * l_kl)
+    return {'total': total, 'motion': l_motion, 'nll': l_nll, 'shape': l_shape, 'joint': kin['joint'],
+            'reproj': kin['reproj'], 'kl': l_kl, 'mpjpe_mm': kin['mpjpe_mm']}
 
 
 def load_encoder(path: str | Path) -> tuple[Encoder, dict]:

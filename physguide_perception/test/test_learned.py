@@ -58,8 +58,8 @@ import numpy as np
 from physguide_perception.runtime import MotionModels
 m = MotionModels()
 rng = np.random.default_rng(0)
-mu, sigma = m.encode(rng.normal(size=(16, 55)))
-x0 = m.denoise(mu, 500, np.zeros((16, 158)))
+mu, sigma = m.encode(rng.normal(size=(16, 56)))
+x0 = m.denoise(mu, 500, np.zeros((16, 159)))
 assert mu.shape == (16, 136) and x0.shape == (16, 136)
 assert np.isfinite(mu).all() and np.isfinite(x0).all() and (sigma > 0).all()
 print('ok', m.window)

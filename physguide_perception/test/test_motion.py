@@ -6,7 +6,7 @@ import pytest
 from physguide_physics.humanoid import BodyDims, build_humanoid
 from physguide_physics.rotations import sixd_to_matrix
 from physguide_physics.synth import CameraSampler, look_at, Camera
-from physguide_perception.features import FEATURE_DIM, observation_features
+from physguide_perception.features import FEATURE_DIM, VALID, observation_features
 from physguide_perception.guidance import CONDITION_DIM, condition, reprojection_gradient
 from physguide_perception.motion import (MOTION_DIM, Kinematics, MotionCodec, MotionError, body_tree,
                                          camera_from_info, camera_pose_from_parameters)
@@ -129,7 +129,7 @@ def test_features_layout_and_missing_frames():
     kp[2, :14, 2] = 0.0                 # only 3 keypoints: not usable
     feats, norm = observation_features(kp, cam)
     assert feats.shape == (3, FEATURE_DIM)
-    assert feats[0, -1] == 1 and not feats[1].any() and not feats[2].any()
+    assert feats[0, VALID] == 1 and not feats[1].any() and not feats[2].any()
     # box centre and size in normalized coordinates
     uv = (kp[0, :, :2] - [320, 240]) / 500.0
     centre = 0.5 * (uv.min(0) + uv.max(0))

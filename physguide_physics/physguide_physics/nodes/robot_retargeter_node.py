@@ -68,7 +68,7 @@ class RobotRetargeterNode(Node):
             description='fraction of the mapping\'s joint velocity limits allowed',
             floating_point_range=[FloatingPointRange(from_value=0.01, to_value=1.0)], **ro))
         d('cutoff_hz', SafetyConfig().cutoff_hz, ParameterDescriptor(
-            description='low-pass cutoff per joint (Hz) of the safety stage; 0: off', **ro))
+            description='low-pass cutoff (Hz) on the human pose before the solver; 0: off', **ro))
         d('limit_margin', SafetyConfig().margin, ParameterDescriptor(
             description='rad kept clear of every joint limit by the safety stage', **ro))
         d('use_root_pose', True, ParameterDescriptor(

@@ -9,7 +9,8 @@ the clip's humanoid motion (qpos, with its contact labels) is retargeted frame b
 * ``foot_sliding``: while the human foot is in contact (this frame and the one before), the
   robot sole's horizontal motion: mean and max per frame (mm) and the largest drift from where
   the stance began (``stance_drift_max_mm``; what "no sliding" is judged by); also after the
-  safety stage (:mod:`.safety`, default cutoff) as ``filtered_*``;
+  safety stage (:mod:`.safety`: the human pose low-passed before the solver, velocity and limit
+  clamps after it, as the streaming node sends it) as ``filtered_*``;
 * ``limit_violations``: (frame, joint) pairs outside the joint ranges (tolerance 1e-6 rad);
   ``velocity_violations``: joint speeds above the velocity limits between frames; NaN frames;
 * ``solve_ms`` p50 / p95 / max per frame (wall time, the first frame of each clip, which starts
@@ -28,7 +29,7 @@ import numpy as np
 
 from .mapping import SHIPPED
 from .retarget import RetargetConfig, RobotRetargeter, body_from_json
-from .safety import SafetyConfig, SafetyFilter
+from .safety import HumanLowPass, SafetyConfig, SafetyFilter
 
 
 def stance_sliding(soles: np.ndarray, contact: np.ndarray) -> dict:
@@ -50,16 +51,21 @@ def stance_sliding(soles: np.ndarray, contact: np.ndarray) -> dict:
             'drift_p95': float(np.percentile(drift, 95))}
 
 
-def _filtered_soles(rt: RobotRetargeter, qpos: np.ndarray, fps: float) -> np.ndarray:
-    """Sole points when the pose (base and joints) goes through the safety stage."""
+def _filtered_soles(rt: RobotRetargeter, qpos: np.ndarray, contact: np.ndarray, fps: float) -> np.ndarray:
+    """Sole points of what the streaming retargeter sends: the human pose low-passed, retargeted,
+    then velocity and limit clamps (see :mod:`.safety`)."""
     import mujoco
-    filt = SafetyFilter(rt.lower, rt.upper, rt.velocity_limit, SafetyConfig())
+    lp = HumanLowPass(SafetyConfig().cutoff_hz)
+    smooth = np.array([lp(q, 1.0 / fps) for q in qpos])
+    rt.reset()
+    res = rt.retarget_clip(smooth, contact)
+    filt = SafetyFilter(rt.lower, rt.upper, rt.velocity_limit, SafetyConfig(cutoff_hz=0.0))
     data = mujoco.MjData(rt.model)
-    out = np.empty((len(qpos), 2, 3))
+    out = np.empty((len(res.qpos), 2, 3))
     sites = [rt.sites['left_foot'], rt.sites['right_foot']]
-    for f, q in enumerate(qpos):
-        data.qpos[rt.qadr] = filt(q[rt.qadr], 1.0 / fps, base=q[:7])
-        data.qpos[:7] = filt.base
+    for f, q in enumerate(res.qpos):
+        data.qpos[:] = q
+        data.qpos[rt.qadr] = filt(q[rt.qadr], 1.0 / fps)
         mujoco.mj_kinematics(rt.model, data)
         out[f] = data.site_xpos[sites]
     return out
@@ -107,7 +113,7 @@ def run(data_dir: str | Path, robots=SHIPPED, clips: list[str] | None = None,
             viol += int(np.sum((res.joints < rt.lower - 1e-6) | (res.joints > rt.upper + 1e-6)))
             speed = np.abs(np.diff(res.joints, axis=0)) * config.fps
             vel_viol += int(np.sum(speed > rt.velocity_limit * (1 + 1e-6) + 1e-9))
-            for key, soles in (('', res.soles), ('f', _filtered_soles(rt, res.qpos, config.fps))):
+            for key, soles in (('', res.soles), ('f', _filtered_soles(rt, clip['qpos'].astype(np.float64), contact, config.fps))):
                 sl = stance_sliding(soles, contact)
                 acc[key + 'steps'].append((sl['mean'], sl['max'], int(np.sum(contact[1:] & contact[:-1]))))
                 acc[key + 'drift'].append((sl['drift_max'], sl['drift_p95']))

@@ -1,17 +1,18 @@
-"""Safety stage between the retargeter and a robot (ROS-free): low-pass, velocity and limit clamps, hold.
+"""Safety stage between the human motion and a robot (ROS-free): low-pass, velocity and limit clamps, hold.
 
-Per output frame, in this order:
+Per frame, in this order:
 
-1. a first-order low-pass per joint, ``y += a (q - y)`` with ``a = 1 - exp(-2 pi f_c dt)``
-   (``f_c`` the cutoff in Hz; 0 turns it off). The default 8 Hz keeps human motion (most of it
-   below 5 Hz) and takes out frame-to-frame jitter of the estimate; at 30 Hz input, ``a = 0.81``
-   and the added lag is about ``1 / (2 pi f_c)`` = 20 ms. When the floating base pose is given
-   too, it goes through the same filter (position, and the quaternion by normalised
-   interpolation), so that the whole pose lags coherently: a foot pinned by the retargeter stays
-   pinned in the filtered pose, where filtering the joints alone would make it slide by the
-   base's speed times the lag;
-2. a velocity clamp: no joint moves more than ``v_max dt`` from the previous output;
-3. a clamp to the joint ranges (shrunk by ``margin``).
+1. :class:`HumanLowPass`, before the solver: a first-order low-pass on the human's pose (root
+   position, root orientation by normalised interpolation, hinge angles), ``y += a (q - y)``
+   with ``a = 1 - exp(-2 pi f_c dt)`` (``f_c`` the cutoff in Hz; 0 turns it off). The default
+   8 Hz keeps human motion (most of it below 5 Hz) and takes out frame-to-frame jitter; at
+   30 Hz input, ``a = 0.81`` and the added lag is about ``1 / (2 pi f_c)`` = 20 ms. Filtering
+   the input rather than the robot's joints keeps the solver's hard stance constraints exact:
+   a low-pass on the output joints moves a pinned foot (by 1 to 2 cm at touch-down);
+2. :class:`SafetyFilter`, after the solver: a velocity clamp (no joint moves more than
+   ``v_max dt`` from the previous output) and a clamp to the joint ranges (shrunk by
+   ``margin``); it can low-pass the joints too (``cutoff_hz``), which the streaming
+   retargeter leaves off for the reason above.
 
 A command that is not finite (or that the caller marks as failed) is not used: :meth:`hold`
 repeats the last output. The stage never returns NaN; before its first good command it has
@@ -29,7 +30,7 @@ import numpy as np
 class SafetyConfig:
     """Settings of :class:`SafetyFilter`."""
 
-    cutoff_hz: float = 8.0          #: low-pass cutoff per joint (Hz); 0: no filtering
+    cutoff_hz: float = 8.0          #: low-pass cutoff (Hz) on the human input (streaming) or the joints; 0: off
     margin: float = 0.0             #: rad kept clear of each joint limit
 
 
@@ -62,8 +63,7 @@ class SafetyFilter:
             self._smooth = self.last.copy()
 
     def alpha(self, dt: float) -> float:
-        fc = self.config.cutoff_hz
-        return 1.0 if fc <= 0 else float(1.0 - np.exp(-2.0 * np.pi * fc * dt))
+        return low_pass_alpha(self.config.cutoff_hz, dt)
 
     def __call__(self, q: np.ndarray, dt: float, base: np.ndarray | None = None) -> np.ndarray | None:
         """The safe command for ``q`` after ``dt`` seconds; the held one when ``q`` is not finite.
@@ -99,3 +99,35 @@ class SafetyFilter:
             return None
         self._smooth = self.last.copy()
         return self.last.copy()
+
+
+def low_pass_alpha(cutoff_hz: float, dt: float) -> float:
+    """Blend factor of a first-order low-pass with cutoff ``cutoff_hz`` over ``dt`` seconds."""
+    return 1.0 if cutoff_hz <= 0 else float(1.0 - np.exp(-2.0 * np.pi * cutoff_hz * dt))
+
+
+class HumanLowPass:
+    """First-order low-pass on humanoid qpos (x y z, qw qx qy qz, hinge angles)."""
+
+    def __init__(self, cutoff_hz: float):
+        if cutoff_hz < 0:
+            raise ValueError('the cutoff must not be negative')
+        self.cutoff_hz = cutoff_hz
+        self.state: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.state = None
+
+    def __call__(self, q: np.ndarray, dt: float) -> np.ndarray:
+        q = np.asarray(q, float)
+        if self.state is None or self.state.shape != q.shape:
+            self.state = q.copy()
+            return q.copy()
+        a = low_pass_alpha(self.cutoff_hz, dt)
+        s = self.state
+        quat = q[3:7] if float(q[3:7] @ s[3:7]) >= 0 else -q[3:7]
+        s[:3] += a * (q[:3] - s[:3])
+        s[3:7] += a * (quat - s[3:7])
+        s[3:7] /= np.linalg.norm(s[3:7])
+        s[7:] += a * (q[7:] - s[7:])
+        return s.copy()

@@ -6,7 +6,8 @@ them by stamp and releases a frame, oldest first, once every part it waits for i
 a newer frame is complete, or once it is older than a timeout (then with the parts it has).
 :class:`StreamRetargeter` turns one assembled frame into one robot command: it holds the last
 command (with a reason) when the input is not finite, the tracker reports a failure, or the
-solver fails, and sends everything through the :class:`~.safety.SafetyFilter`.
+solver fails; the human pose is low-passed before the solver (:class:`~.safety.HumanLowPass`)
+and the solver's output goes through the velocity and limit clamps (:class:`~.safety.SafetyFilter`).
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ import numpy as np
 
 from .mapping import RobotRetargetError
 from .retarget import RobotRetargeter
-from .safety import SafetyConfig, SafetyFilter
+from dataclasses import replace
+
+from .safety import HumanLowPass, SafetyConfig, SafetyFilter
 
 PARTS = ('joints', 'root', 'contacts', 'status')
 
@@ -95,7 +98,11 @@ class StreamRetargeter:
 
     def __init__(self, retargeter: RobotRetargeter, safety: SafetyConfig = SafetyConfig()):
         self.rt = retargeter
-        self.filter = SafetyFilter(retargeter.lower, retargeter.upper, retargeter.velocity_limit, safety)
+        # the low-pass runs on the human input (stance pins stay exact); after the solver only
+        # the velocity and limit clamps
+        self.prefilter = HumanLowPass(safety.cutoff_hz)
+        self.filter = SafetyFilter(retargeter.lower, retargeter.upper, retargeter.velocity_limit,
+                                   replace(safety, cutoff_hz=0.0))
         self.hinges = list(retargeter.humanoid.hinges)
         self._index = {n: i for i, n in enumerate(self.hinges)}
         self.rest_root = retargeter.humanoid.rest_qpos()[:7]
@@ -104,6 +111,7 @@ class StreamRetargeter:
     def reset(self) -> None:
         """Start again from the robot's rest pose (the held pose until the first good frame)."""
         self.rt.reset()
+        self.prefilter.reset()
         rest = self.rt.rest_qpos
         self.filter.reset(rest[self.rt.qadr])
         self.filter.base = rest[:7].copy()
@@ -115,6 +123,7 @@ class StreamRetargeter:
         """The input stopped: the next frame re-initialises the solver; the command continues from the
         held pose, rate-limited."""
         self.rt.reset()
+        self.prefilter.reset()
 
     def human_qpos(self, frame: Frame) -> tuple[np.ndarray | None, str]:
         """(humanoid qpos, '') or (None, why) from a frame's joint angles and root pose."""
@@ -148,13 +157,14 @@ class StreamRetargeter:
             reason, why = 'tracking_failed', 'the physics tracker reported a failed frame'
         else:
             try:
-                res = self.rt.step(q, frame.contacts)
+                res = self.rt.step(self.prefilter(q, dt), frame.contacts)
                 target, base, err = res.joints, res.qpos[:7], float(np.mean(res.effector_error))
                 if not (np.all(np.isfinite(target)) and np.all(np.isfinite(base))):
                     raise RobotRetargetError('the solver returned non-finite values')
             except Exception as exc:  # noqa: BLE001 - any solver failure holds the robot
                 reason, why, target = 'retarget_failed', str(exc), None
                 self.rt.reset()
+                self.prefilter.reset()
         if target is None:
             out = self.filter.hold()
             self.holds += 1
