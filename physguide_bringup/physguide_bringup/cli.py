@@ -502,7 +502,7 @@ def build_parser() -> argparse.ArgumentParser:
                          description='Tracks a cache of noised windows with the MuJoCo tracker once, then trains '
                                      'F(x_t, t, c_t) on guided (tracked) and unguided samples. Writes '
                                      'denoiser.pt, denoiser.json, denoiser_log.csv and denoiser_loss.png to --out.')
-    for t, epochs, seed in ((te, 30, 0), (td, 60, 1)):
+    for t, epochs, seed in ((te, 40, 0), (td, 60, 1)):
         t.add_argument('--data', default='build/data', help='built data set (default build/data)')
         t.add_argument('--out', default='build/models', help='checkpoint folder (default build/models)')
         t.add_argument('--epochs', type=int, default=epochs, help=f'epochs (default {epochs})')
@@ -510,7 +510,7 @@ def build_parser() -> argparse.ArgumentParser:
         t.add_argument('--max-clips', type=int, default=0, help='use at most this many clips (0: all; smoke runs)')
         t.add_argument('--no-progress', action='store_true', help='no progress bars')
     te.add_argument('--window-stride', type=int, default=8, help='a training window every this many frames (default 8)')
-    td.add_argument('--cache-windows', type=int, default=3000, help='tracked windows in the cache (default 3000)')
+    td.add_argument('--cache-windows', type=int, default=6000, help='tracked windows in the cache (default 6000)')
     td.add_argument('--workers', type=int, default=2, help='processes tracking the cache (default 2)')
     te.set_defaults(func=cmd_train_encoder)
     td.set_defaults(func=cmd_train_denoiser)

@@ -182,6 +182,13 @@ class SlidingWindowEstimator:
         if self.tracker is not None:
             self.tracker.reset()
 
+    def abandon(self) -> list:
+        """Drop the pending frames (for example when the tracker cannot be reached); returns
+        their stamps so the caller can report them. The tracker's state is left alone."""
+        stamps = self._stamps[self._n_committed:]
+        self._reset_buffers()
+        return stamps
+
     def set_camera(self, camera: Camera) -> None:
         self.camera = camera
 
@@ -199,8 +206,14 @@ class SlidingWindowEstimator:
         if not usable:
             self._gap += 1
             if self._gap > self.cfg.max_gap:
-                # the person is gone: finish what is pending, report this frame, start afresh
-                out += self.flush()
+                # the person is gone: commit what was seen, report the frames since as
+                # no_person (those not already committed), and start afresh
+                tail = min(self._gap - 1, self.pending)
+                if self.pending - tail > 0:
+                    out += self._estimate(commit=self.pending - tail)
+                gone = self._stamps[len(self._stamps) - tail:] if tail else []
+                out += [FinalFrame(st, None, None, False, 'no_person') for st in gone]
+                self.reset()
                 out.append(FinalFrame(stamp, None, None, False, 'no_person'))
                 return out
             if self.pending == 0 and not self._stamps:

@@ -85,7 +85,7 @@ class DenoiserTrainConfig:
 
     window: int = 16
     window_stride: int = 4
-    cache_windows: int = 3000        #: windows tracked once for the guided samples
+    cache_windows: int = 6000        #: windows tracked once for the guided samples
     epochs: int = 60
     batch: int = 64
     lr: float = 1e-3

@@ -93,3 +93,77 @@ def test_guidance_beats_the_encoder_sample_on_a_held_out_clip(data):
     assert guided['penetration'] < enc['penetration']
     assert guided['floating'] < enc['floating']
     assert guided['mpjpe'] <= enc['mpjpe'] + 5.0
+
+
+def _walking_keypoints(n, rng):
+    """A person's worth of plausible COCO-17 detections (a standing figure swaying), pixels."""
+    base = np.array([[320, 100], [325, 95], [315, 95], [330, 98], [310, 98], [345, 140], [295, 140],
+                     [355, 190], [285, 190], [360, 235], [280, 235], [335, 240], [305, 240],
+                     [338, 310], [302, 310], [340, 380], [300, 380]], float)
+    out = np.empty((n, 17, 3))
+    for f in range(n):
+        out[f, :, :2] = base + [8 * np.sin(f / 10), 0] + rng.normal(0, 1.5, (17, 2))
+        out[f, :, 2] = 0.9
+    return out
+
+
+def test_streaming_estimator_gives_every_frame_exactly_once():
+    from physguide_physics.humanoid import BodyDims, build_humanoid
+    from physguide_physics.tracker import Tracker
+    from physguide_perception.motion import camera_from_info, camera_pose_from_parameters
+    from physguide_perception.runtime import MotionModels
+    from physguide_perception.sampling import EstimatorConfig, LocalTracker, SamplerConfig, SlidingWindowEstimator
+    rng = np.random.default_rng(0)
+    hum = build_humanoid(BodyDims.standard(1.75))
+    rot, pos = camera_pose_from_parameters(1.2, 5.0)
+    cam = camera_from_info({'k': [500, 0, 320, 0, 500, 240, 0, 0, 1], 'width': 640, 'height': 480}, rot, pos)
+    kp = _walking_keypoints(70, rng)
+    kp[20:23] = np.nan                     # a short gap: filled in
+    kp[40:58] = np.nan                     # longer than max_gap: the person is gone, then back
+    est = SlidingWindowEstimator(MotionModels(), hum, cam,
+                                 EstimatorConfig(max_gap=15, sampler=SamplerConfig(5, 2)),
+                                 LocalTracker(Tracker(hum)), seed=0)
+    out = []
+    for f in range(70):
+        out += est.push(f, kp[f])
+    out += est.flush()
+    assert [fr.stamp for fr in out] == list(range(70))
+    status = {fr.stamp: fr.status for fr in out}
+    assert all(status[f] == 'interpolated' for f in (20, 21, 22))
+    assert all(status[f] == 'no_person' for f in range(55, 58))
+    assert not any(status[f] == 'ok' for f in range(40, 58))
+    assert status[60] == 'ok'
+    for fr in out:
+        if fr.qpos is not None:
+            assert np.isfinite(fr.qpos).all() and np.isfinite(fr.kinematic).all()
+        else:
+            assert fr.status == 'no_person'
+    with pytest.raises(ValueError):
+        EstimatorConfig(window=8, stride=6, lookahead=4).validate()
+
+
+@needs_data
+def test_eval_command_scores_any_mocap_folder(tmp_path):
+    import shutil
+    from physguide_physics.dataset import discover
+    src = next(s for s in discover(MOCAP) if TEST_CLIP.split('__')[-1] in s.clip_id)
+    folder = tmp_path / 'my mocap'
+    folder.mkdir()
+    shutil.copy(src.path, folder / src.path.name)
+    res = subprocess.run([sys.executable, '-m', 'physguide_bringup.cli', 'eval', '--mocap', str(folder),
+                          '--work', str(tmp_path / 'work'), '--rows', 'encoder sample', 'post-processing',
+                          '--json', str(tmp_path / 'r.json'), '--workers', '1', '--no-progress'],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    report = json.loads((tmp_path / 'r.json').read_text())
+    assert [r['row'] for r in report['rows']] == ['encoder sample', 'encoder + tracking (post-processing)']
+    assert report['rows'][0]['frames'] > 60 and len(report['clips']) == 1
+    assert np.isnan(report['rows'][0]['success']) and 0 <= report['rows'][1]['success'] <= 1
+    assert 'PA-MPJPE' in res.stdout
+
+
+def test_eval_command_without_data_is_a_clear_error(tmp_path):
+    res = subprocess.run([sys.executable, '-m', 'physguide_bringup.cli', 'eval', '--data', str(tmp_path)],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 1
+    assert 'physguide data build' in res.stderr and 'Traceback' not in res.stderr

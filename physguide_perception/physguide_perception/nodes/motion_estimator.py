@@ -206,12 +206,9 @@ class MotionEstimatorNode(Node):
             fn()
         except (TimeoutError, RuntimeError) as err:
             self.get_logger().error(f'tracker unavailable: {err}', throttle_duration_sec=2.0)
-            lost = self.estimator.pending if self.estimator is not None else 0
-            stamps = self.estimator._stamps[-lost:] if lost else []
+            stamps = self.estimator.abandon() if self.estimator is not None else []
             for st in stamps:
                 self._publish_status(Header(stamp=st, frame_id=self.frame_id), False, 'tracker_unavailable', str(err))
-            if self.estimator is not None:
-                self.estimator._reset_buffers()
             if header is not None and not any(st == header.stamp for st in stamps):
                 self._publish_status(header, False, 'tracker_unavailable', str(err))
 
