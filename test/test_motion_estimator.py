@@ -36,16 +36,18 @@ def _graph(tmp, bag, body, processes):
         'graph': {'name': 'estimate', 'stop_when_finished': ['bag_player'], 'drain_s': 6.0,
                   'nodes': [{'name': 'bag_recorder', 'executable': 'bag_recorder'},
                             {'name': 'physics_tracker', 'executable': 'physics_tracker'},
-                            {'name': 'motion_estimator', 'executable': 'motion_estimator'},
+                            {'name': 'motion_estimator', 'executable': 'motion_estimator',
+                             'remappings': {'camera_pose': 'ground_truth/camera_pose'}},
                             {'name': 'bag_player', 'executable': 'bag_player'}]},
         'bag_recorder': {'ros__parameters': {'output': str(tmp / 'out'), 'storage': 'mcap', 'qos_depth': 1000,
                                              'topics': ['joint_states', 'contacts', 'motion/status',
-                                                        'motion/kinematic', 'keypoints']}},
+                                                        'motion/kinematic']}},
         'physics_tracker': {'ros__parameters': {'body': body}},
         'motion_estimator': {'ros__parameters': {'body': body}},
         'bag_player': {'ros__parameters': {'bag': str(bag), 'wait_for_subscribers': True,
-                                           'wait_for_topics': ['keypoints', 'camera_info'],
-                                           'topics': ['keypoints', 'camera_info'], 'rate': 1.0}},
+                                           'wait_for_topics': ['/keypoints', '/camera_info'],
+                                           'topics': ['/keypoints', '/camera_info', '/ground_truth/camera_pose'],
+                                           'rate': 1.0}},
     }
     path = tmp / 'graph.yaml'
     path.write_text(yaml.safe_dump(cfg))
@@ -62,9 +64,9 @@ def test_one_joint_state_per_input_frame(synth_bag, tmp_path):
     assert res.returncode == 0, res.stderr
     out = tmp_path / 'out'
 
-    def msgs(topic, cls):
-        return [deserialize_message(m.data, cls) for m in read_messages(out, [topic])]
-    inputs = msgs('/keypoints', Keypoints2D)
+    def msgs(topic, cls, bag=out):
+        return [deserialize_message(m.data, cls) for m in read_messages(bag, [topic])]
+    inputs = msgs('/keypoints', Keypoints2D, synth_bag / 'bag')
     joints = msgs('/joint_states', JointState)
     statuses = msgs('/motion/status', TrackingStatus)
     contacts = msgs('/contacts', ContactArray)

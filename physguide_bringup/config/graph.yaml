@@ -48,6 +48,7 @@ motion_estimator:
     frame_id: world
     track_timeout_s: 5.0
     flush_after_s: 0.5      # commit pending frames after this long without input
+    camera_wait_s: 2.0      # frames wait this long for the first camera_info
     reliable: true
 
 physics_tracker:

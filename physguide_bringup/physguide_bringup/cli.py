@@ -118,7 +118,7 @@ def cmd_bag_record(args) -> int:
 
 def cmd_demo(args) -> int:
     from .demo import run_demo
-    return run_demo(out_dir=args.out, processes=args.processes, frames=args.frames)
+    return run_demo(out_dir=args.out, processes=args.processes, sample=args.sample, body=args.body)
 
 
 # --- data ------------------------------------------------------------------------
@@ -331,6 +331,18 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def cmd_bench_graph(args) -> int:
+    from .bench_graph import run_bench
+    extra = {}
+    for item in args.set or []:
+        key, _, value = item.partition('=')
+        extra[key] = yaml.safe_load(value)
+    try:
+        return run_bench(args.bag, args.body, args.fast_rate, args.late_ms, args.json, extra)
+    except RuntimeError as err:
+        return _err('physguide bench graph', str(err))
+
+
 def _group(sub, name: str, help_text: str, description: str, metavar: str):
     """A subcommand that has subcommands of its own (bag, bench, data)."""
     parser = sub.add_parser(name, help=help_text, description=description)
@@ -448,6 +460,23 @@ def build_parser() -> argparse.ArgumentParser:
     br.add_argument('--json', help='also write the figures to this JSON file')
     br.add_argument('--no-progress', action='store_true')
     br.set_defaults(func=cmd_bench_retarget)
+
+    bg = besub.add_parser('graph', help='the whole graph over DDS: fps, latency, drops, CPU per node',
+                          description='Play a keypoint bag through bag_player -> motion_estimator <-> '
+                                      'physics_tracker (one process per node) at 30 Hz and faster; a probe '
+                                      'measures sustained fps, latency from input to joint_states (p50, p95, '
+                                      'max), late and dropped frames, and CPU per node.',
+                          epilog='JSON keys: bag, estimator (overrides), cases.{30hz,fast}: rate, offered_hz, '
+                                 'frames_in, frames_out, dropped, sustained_fps, latency_ms.{p50,p95,max}, late, '
+                                 'cpu_percent.<node> (100 = one core).')
+    bg.add_argument('--bag', help='keypoint bag with /keypoints, /camera_info, /ground_truth/camera_pose '
+                                  '(default: the shipped sample)')
+    bg.add_argument('--body', help='body JSON for --bag (default: the sample\'s)')
+    bg.add_argument('--fast-rate', type=float, default=4.0, help='playback rate of the fast case (default 4)')
+    bg.add_argument('--late-ms', type=float, default=200.0, help='latency counted as late (default 200 ms)')
+    bg.add_argument('--set', nargs='+', metavar='PARAM=VALUE', help='motion_estimator parameters, e.g. guided=2')
+    bg.add_argument('--json', help='also write the figures to this JSON file')
+    bg.set_defaults(func=cmd_bench_graph)
 
     dsub = _group(sub, 'data', 'motion capture data: build the data set, synthetic bags, pictures',
                   'Build the retargeted data set from BVH / ASF-AMC files, write synthetic observation bags, '
@@ -567,11 +596,16 @@ def build_parser() -> argparse.ArgumentParser:
     ex.set_defaults(func=cmd_export)
 
     d = sub.add_parser('demo', help='run the main job on the embedded sample input',
-                       description='Build (or reuse) the sample keypoint bag, play it through the node '
-                                   'graph with physguide run, record the outputs and print a summary.')
+                       description='Play the shipped sample (a synthetic keypoint bag of a held-out walk, with '
+                                   'camera_info, the camera pose and ground truth) through the whole graph '
+                                   '(motion_estimator and physics_tracker) with physguide run, record the outputs '
+                                   'and write an overlay video, a rendering of the simulated humanoid and plots of '
+                                   'contacts and joint error; print a summary.')
     d.add_argument('--out', default='build/demo', help='output directory (default build/demo)')
     d.add_argument('--processes', action='store_true', help='one process per node')
-    d.add_argument('--frames', type=int, default=150, help='frames in the sample input (default 150)')
+    d.add_argument('--sample', help='another keypoint bag with /keypoints, /camera_info, /ground_truth/camera_pose '
+                                    'and /ground_truth/motion (physguide data synth writes such bags)')
+    d.add_argument('--body', help='body JSON for --sample (bodies/<id>.json of physguide data build)')
     d.set_defaults(func=cmd_demo)
     return p
 

@@ -1,10 +1,22 @@
 """``physguide demo``: the main job on the embedded sample input.
 
-Builds (or reuses) the sample keypoint bag, plays it through the node graph
-with ``physguide run`` (config/replay.yaml), records the graph's outputs to an
-MCAP bag, and writes a picture of what happened. At this stage of the project
-the graph is bag_player -> keypoints_check -> bag_recorder; the estimator and
-the physics tracker join it as they land.
+The sample input ships with the package (``sample_data/``): a synthetic keypoint bag of a
+test-split clip (CMU subject 7, a walk, 129 frames at 30 fps: keypoints with the
+detector-error model, camera_info, the camera's pose and ground truth) and the subject's body
+file, both made by our own tools (``physguide data synth``), so the demo needs no data set.
+
+It plays the bag through the whole graph (config/demo.yaml: bag_player -> motion_estimator <->
+physics_tracker -> bag_recorder) with ``physguide run``, records the outputs to an MCAP bag,
+and writes:
+
+* ``overlay.mp4``: the input keypoints and the simulated skeleton reprojected into the camera,
+  over a blank canvas (the input has no images);
+* ``humanoid.mp4`` and ``humanoid.png``: the simulated humanoid (its geoms, painted), feet in
+  contact circled;
+* ``contacts_and_error.png``: foot heights and contacts of the simulation against the ground
+  truth, and the joint error over time;
+
+and prints where each file is and a summary (frames in, frames out, success rate, speed).
 """
 
 from __future__ import annotations
@@ -13,122 +25,227 @@ import shutil
 import subprocess
 import sys
 import time
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
-from .bagio import BagError, bag_info, read_messages, typestore
+from .bagio import read_messages, typestore
 from .paths import config_file
-from .sample import FAULTS, write_sample_bag
+
+SAMPLE = Path(__file__).resolve().parent / 'sample_data' / 'walk_cmu_007_05'
+SAMPLE_BODY = Path(__file__).resolve().parent / 'sample_data' / 'walk_cmu_007_05_body.json'
 
 
 def _log(msg: str) -> None:
     print(f'[physguide demo] {msg}', flush=True)
 
 
-def _plot(out_png: Path, checked: list, statuses: list, inputs: list) -> None:
+def _ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def read_run(sample: Path, outputs: Path) -> dict:
+    """Inputs, ground truth and recorded outputs, by stamp."""
+    store = typestore()
+
+    def load(bag, topic):
+        return [store.deserialize_cdr(m.data, m.msgtype) for m in read_messages(bag, [topic])]
+    inputs = load(sample, '/keypoints')
+    info = load(sample, '/camera_info')[0]
+    pose = load(sample, '/ground_truth/camera_pose')[0].pose
+    gt = {_ns(m.header.stamp): np.array([[p.x, p.y, p.z] for p in m.positions]) for m in
+          load(sample, '/ground_truth/motion')}
+    joints = {_ns(m.header.stamp): m for m in load(outputs, '/joint_states')}
+    roots = {_ns(m.header.stamp): m.pose for m in load(outputs, '/root_pose')}
+    contacts = {_ns(m.header.stamp): m for m in load(outputs, '/contacts')}
+    status = {_ns(m.header.stamp): m for m in load(outputs, '/tracking_status')}
+    estimator = {_ns(m.header.stamp): m for m in load(outputs, '/motion/status')}
+    return {'inputs': inputs, 'info': info, 'camera_pose': pose, 'gt': gt, 'joints': joints, 'roots': roots,
+            'contacts': contacts, 'status': status, 'estimator': estimator}
+
+
+def _camera(info, pose):
+    from physguide_perception.motion import camera_from_info
+    from physguide_physics.rotations import quat_to_matrix
+    q = pose.orientation
+    rot = quat_to_matrix(np.array([q.w, q.x, q.y, q.z])).T
+    return camera_from_info({'k': list(info.k), 'width': info.width, 'height': info.height}, rot,
+                            np.array([pose.position.x, pose.position.y, pose.position.z]))
+
+
+def simulated_qpos(run: dict, humanoid) -> dict:
+    """stamp -> (nq,) simulated qpos from joint_states and root_pose."""
+    index = {n: i for i, n in enumerate(humanoid.hinges)}
+    out = {}
+    for st, js in run['joints'].items():
+        root = run['roots'].get(st)
+        if root is None:
+            continue
+        q = np.zeros(7 + len(humanoid.hinges))
+        q[:7] = [root.position.x, root.position.y, root.position.z, root.orientation.w, root.orientation.x,
+                 root.orientation.y, root.orientation.z]
+        for n, v in zip(js.name, js.position):
+            if n in index:
+                q[7 + index[n]] = v
+        out[st] = q
+    return out
+
+
+def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0) -> dict:
+    import cv2
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    from physguide_perception.keypoints import COCO17
+    from physguide_perception.motion import Kinematics
+    from physguide_physics.humanoid import PARENTS_OF_SITES
+    from physguide_physics.skeleton import JOINTS
 
-    fig = plt.figure(figsize=(12, 7))
-    gs = fig.add_gridspec(2, 4, height_ratios=[1.3, 1])
-    edges = [(5, 7), (7, 9), (6, 8), (8, 10), (5, 6), (5, 11), (6, 12), (11, 12),
-             (11, 13), (13, 15), (12, 14), (14, 16), (0, 5), (0, 6)]
-    picks = np.linspace(0, len(checked) - 1, 4).astype(int) if checked else []
-    for col, idx in enumerate(picks):
-        ax = fig.add_subplot(gs[0, col])
-        t, kp = checked[idx]
-        for a, b in edges:
-            if kp[a, 2] > 0 and kp[b, 2] > 0:
-                ax.plot(kp[[a, b], 0], kp[[a, b], 1], '-', color='tab:blue')
-        seen = kp[:, 2] > 0
-        ax.scatter(kp[seen, 0], kp[seen, 1], s=12, c=kp[seen, 2], cmap='viridis', vmin=0, vmax=1)
-        ax.set_xlim(0, 640)
-        ax.set_ylim(480, 0)
-        ax.set_aspect('equal')
-        ax.set_title(f't = {t:.2f} s', fontsize=9)
-        ax.set_xticks([])
-        ax.set_yticks([])
-    ax = fig.add_subplot(gs[1, :])
-    if checked:
-        t = np.array([c[0] for c in checked])
-        for name in ('left_ankle', 'right_ankle', 'left_wrist'):
-            j = COCO17.index(name)
-            x = [c[1][j, 0] if c[1][j, 2] > 0 else np.nan for c in checked]   # gaps where dropped
-            ax.plot(t, x, '.-', ms=3, label=f'{name} x (px)')
-    reasons = sorted({s[1] for s in statuses} - {'ok'})
-    for k, reason in enumerate(reasons):
-        ts = [s[0] for s in statuses if s[1] == reason]
-        ax.vlines(ts, 0, 640, colors=f'C{k + 3}', linestyles='dotted', label=f'status: {reason}')
-    ax.set_xlabel('input stamp (s from start)')
-    ax.set_ylim(200, 450)
-    ax.legend(fontsize=8, loc='upper right', ncol=2)
-    ax.set_title(f'{len(inputs)} frames in, {len(statuses)} statuses out, {len(checked)} frames passed on')
+    from .datatools import _robot_silhouettes, _view
+    cam = _camera(run['info'], run['camera_pose'])
+    stamps = [_ns(m.header.stamp) for m in run['inputs']]
+    sim = simulated_qpos(run, humanoid)
+    kin = Kinematics(humanoid)
+    t0 = stamps[0]
+    w, h = int(run['info'].width), int(run['info'].height)
+    edges = [(5, 7), (7, 9), (6, 8), (8, 10), (5, 6), (5, 11), (6, 12), (11, 12), (11, 13), (13, 15), (12, 14),
+             (14, 16), (0, 5), (0, 6)]
+    files = {}
+    # 1. overlay: input keypoints (blue) and the reprojected simulated skeleton (green)
+    path = out / 'overlay.mp4'
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'mp4v'), fps, (w, h))
+    sim_joints, lowest = {}, {}
+    for m, st in zip(run['inputs'], stamps):
+        img = np.full((h, w, 3), 250, np.uint8)
+        kp = np.column_stack([m.x, m.y, m.confidence]) if len(m.x) == 17 else None
+        if kp is not None:
+            for a, b in edges:
+                if kp[a, 2] > 0.05 and kp[b, 2] > 0.05:
+                    cv2.line(img, (int(kp[a, 0]), int(kp[a, 1])), (int(kp[b, 0]), int(kp[b, 1])), (200, 120, 40), 2,
+                             cv2.LINE_AA)
+        if st in sim:
+            j, _, low = kin(sim[st][None], lowest=True)
+            sim_joints[st], lowest[st] = j[0], low[0]
+            uv, depth = cam.project(j[0])
+            for a, b in PARENTS_OF_SITES:
+                if depth[a] > 0.1 and depth[b] > 0.1:
+                    cv2.line(img, tuple(int(v) for v in uv[b]), tuple(int(v) for v in uv[a]), (40, 160, 40), 2,
+                             cv2.LINE_AA)
+        cv2.putText(img, f't = {(st - t0) * 1e-9:.2f} s   blue: input keypoints   green: simulated humanoid',
+                    (10, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (60, 60, 60), 1, cv2.LINE_AA)
+        status = run['estimator'].get(st)
+        if status is not None:
+            cv2.putText(img, f'estimator: {status.reason}', (10, 40), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (60, 60, 60), 1,
+                        cv2.LINE_AA)
+        writer.write(img)
+    writer.release()
+    files['overlay video'] = path
+    # 2. the simulated humanoid, painted from its geoms
+    import mujoco
+    model = humanoid.model()
+    data = mujoco.MjData(model)
+    size = 360
+    scale = size * 0.8 / max(humanoid.dims.height + 0.2, 1.0)
+    feet = {'left_ankle': JOINTS.index('left_ankle'), 'right_ankle': JOINTS.index('right_ankle')}
+
+    def panel(st):
+        img = np.full((size, size, 3), 255, np.uint8)
+        cv2.line(img, (0, int(size * 0.9)), (size, int(size * 0.9)), (170, 170, 170), 1)
+        data.qpos[:] = sim[st]
+        mujoco.mj_kinematics(model, data)
+        centre = sim[st][:3].copy()
+        for _, hull, colour in _robot_silhouettes(model, data, centre, size, scale, 0):
+            cv2.fillConvexPoly(img, hull, colour, cv2.LINE_AA)
+            cv2.polylines(img, [hull], True, (70, 70, 90), 1, cv2.LINE_AA)
+        ca = run['contacts'].get(st)
+        if ca is not None:
+            for c in ca.contacts:
+                if c.in_contact and c.body_name in feet:
+                    q = _view(sim_joints[st][feet[c.body_name]], centre, size, scale)
+                    cv2.circle(img, (int(q[0]), int(q[1])), 9, (0, 0, 230), 2, cv2.LINE_AA)
+        cv2.putText(img, f'simulated humanoid  t = {(st - t0) * 1e-9:.2f} s', (8, 18), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.45, (60, 60, 60), 1, cv2.LINE_AA)
+        return img
+    done = [st for st in stamps if st in sim]
+    if done:
+        path = out / 'humanoid.mp4'
+        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'mp4v'), fps, (size, size))
+        for st in done:
+            writer.write(panel(st))
+        writer.release()
+        files['humanoid video'] = path
+        picks = [done[i] for i in np.linspace(0, len(done) - 1, 6).astype(int)]
+        cv2.imwrite(str(out / 'humanoid.png'), np.concatenate([panel(st) for st in picks], axis=1))
+        files['humanoid picture'] = out / 'humanoid.png'
+    # 3. foot heights and contacts, joint error
+    t = np.array([(st - t0) * 1e-9 for st in done])
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    err = []
+    for k, st in enumerate(done):
+        g = run['gt'].get(st)
+        j = sim_joints[st]
+        err.append(np.linalg.norm((j - j[:1]) - (g - g[:1]), axis=-1).mean() * 1000 if g is not None else np.nan)
+    for ax, (name, idx) in zip(axes[:2], feet.items()):
+        ax.plot(t, [run['gt'][st][idx, 2] if st in run['gt'] else np.nan for st in done], 'k-', lw=1.2,
+                label='ground truth')
+        ax.plot(t, [sim_joints[st][idx, 2] for st in done], color='tab:green', lw=1.2, label='simulated')
+        touch = [any(c.in_contact and c.body_name == name for c in run['contacts'][st].contacts)
+                 if st in run['contacts'] else False for st in done]
+        ax.fill_between(t, 0, 0.03, where=touch, color='tab:red', alpha=0.35, step='mid', label='simulated contact')
+        ax.set_ylabel(f'{name.replace("_", " ")} z (m)')
+        ax.legend(fontsize=8, loc='upper right')
+    axes[2].plot(t, err, color='tab:purple')
+    axes[2].set_ylabel('joint error (mm, pelvis-aligned)')
+    axes[2].set_xlabel('time (s)')
+    ok = [run['status'][st].success for st in done if st in run['status']]
+    axes[0].set_title(f'{len(done)} frames simulated, tracking success {100 * np.mean(ok) if ok else 0:.1f} %')
     fig.tight_layout()
-    fig.savefig(out_png, dpi=100)
+    fig.savefig(out / 'contacts_and_error.png', dpi=100)
     plt.close(fig)
+    files['contacts and error plot'] = out / 'contacts_and_error.png'
+    return {'files': files, 'frames_out': len(run['joints']), 'simulated': len(done),
+            'success': float(np.mean(ok)) if ok else 0.0,
+            'mean_error_mm': float(np.nanmean(err)) if err else float('nan'),
+            'lowest_mm': float(np.min(list(lowest.values())) * 1000) if lowest else float('nan')}
 
 
-def run_demo(out_dir: str | Path = 'build/demo', processes: bool = False, frames: int = 150) -> int:
+def run_demo(out_dir: str | Path = 'build/demo', processes: bool = False, sample: str | Path | None = None,
+             body: str | Path | None = None) -> int:
+    from collections import Counter
+
+    from physguide_perception.training import subject_humanoid
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    sample = out / 'sample_keypoints'
-    try:
-        info = bag_info(sample) if sample.exists() else None
-    except BagError:
-        info = None
-    if info is None or info.message_count == 0 or {t.name: t.count for t in info.topics}.get('/keypoints') != frames:
-        shutil.rmtree(sample, ignore_errors=True)
-        _log(f'writing the sample input {sample} ({frames} frames, seeded)')
-        write_sample_bag(sample, frames=frames)
-    else:
-        _log(f'reusing the sample input {sample}')
+    sample = Path(sample) if sample else SAMPLE
+    body = Path(body) if body else SAMPLE_BODY
     outputs = out / 'outputs'
     shutil.rmtree(outputs, ignore_errors=True)
-    cmd = [sys.executable, '-m', 'physguide_bringup.cli', 'run', '-c', str(config_file('replay.yaml')),
-           '-p', f'bag_player.bag={sample}', '-p', f'bag_recorder.output={outputs}']
+    cmd = [sys.executable, '-m', 'physguide_bringup.cli', 'run', '-c', str(config_file('demo.yaml')),
+           '-p', f'bag_player.bag={sample}', '-p', f'bag_recorder.output={outputs}',
+           '-p', f'motion_estimator.body={body}', '-p', f'physics_tracker.body={body}']
     if processes:
         cmd.append('--processes')
-    _log('running: physguide run -c config/replay.yaml ' + ' '.join(cmd[6:]))
+    _log(f'input: {sample} (keypoints, camera_info, camera pose, ground truth)')
+    _log('running: physguide run -c config/demo.yaml ' + ' '.join(cmd[6:]))
     t0 = time.monotonic()
     res = subprocess.run(cmd)
     wall = time.monotonic() - t0
     if res.returncode != 0:
         _log(f'physguide run failed with exit code {res.returncode}')
         return res.returncode
-
-    store = typestore()
-    inputs = [store.deserialize_cdr(m.data, m.msgtype) for m in read_messages(sample, ['/keypoints'])]
-    t_first = inputs[0].header.stamp.sec + inputs[0].header.stamp.nanosec * 1e-9 if inputs else 0.0
-
-    def rel(stamp):
-        return stamp.sec + stamp.nanosec * 1e-9 - t_first
-
-    statuses, checked = [], []
-    for m in read_messages(outputs):
-        msg = store.deserialize_cdr(m.data, m.msgtype)
-        if m.topic.endswith('keypoints/status'):
-            statuses.append((rel(msg.header.stamp), msg.reason))
-        elif m.topic.endswith('keypoints/checked'):
-            checked.append((rel(msg.header.stamp), np.column_stack([msg.x, msg.y, msg.confidence])))
-    png = out / 'keypoints_status.png'
-    _plot(png, checked, statuses, inputs)
-    counts = Counter(r for _, r in statuses)
-    accounted = len(statuses) == len(inputs)
-    duration = rel(inputs[-1].header.stamp) if inputs else 0.0
+    run = read_run(sample, outputs)
+    summary = write_outputs(run, subject_humanoid(body), out)
+    n_in = len(run['inputs'])
+    reasons = Counter(m.reason for m in run['estimator'].values())
     _log('outputs:')
-    print(f'  sample input      {sample}')
     print(f'  recorded outputs  {outputs}  (physguide bag info {outputs})')
-    print(f'  picture           {png}')
-    print(f'\nSummary: {len(inputs)} keypoint frames in ({duration:.2f} s of input at 30 fps), '
-          f'{len(statuses)} status messages out, {len(checked)} frames passed on as clean COCO-17. '
-          f'Status reasons: {", ".join(f"{k} {v}" for k, v in sorted(counts.items()))}. '
-          f'Injected faults: {len([f for i, f in FAULTS.items() if i < frames])} '
-          f'({", ".join(sorted(set(FAULTS.values())))}). '
-          f'Every input frame accounted for: {"yes" if accounted else "NO"}. '
-          f'Graph wall time {wall:.1f} s including start-up, '
-          f'{len(inputs) / max(wall, 1e-9):.1f} frames/s end to end at playback rate 1.0.')
+    for name, path in summary['files'].items():
+        print(f'  {name:<17} {path}')
+    accounted = len(run['estimator']) == n_in
+    print(f'\nSummary: {n_in} keypoint frames in ({n_in / 30.0:.1f} s at 30 fps), {summary["frames_out"]} '
+          f'joint_states out, tracking success {100 * summary["success"]:.1f} %, mean joint error '
+          f'{summary["mean_error_mm"]:.0f} mm (pelvis-aligned, against the ground truth), lowest point of the '
+          f'simulated body {summary["lowest_mm"]:.1f} mm. Estimator statuses: '
+          f'{", ".join(f"{k} {v}" for k, v in sorted(reasons.items()))}; every input frame accounted for: '
+          f'{"yes" if accounted else "NO"}. Graph wall time {wall:.1f} s including start-up '
+          f'({n_in / max(wall, 1e-9):.1f} frames/s end to end at playback rate 1.0).')
     return 0 if accounted else 1

@@ -10,9 +10,13 @@ x = mu + sigma n), shape (body scale), joints (pelvis-relative joint positions i
 frame, forward kinematics of the window's body), reprojection (COCO sites against the
 detections, confidence-weighted, per-keypoint error capped), all three on the mean, and KL to
 N(0, I); plus a Gaussian likelihood term on x, so that sigma says how far mu is off (with the
-sample loss alone sigma collapses to nothing, and Eq. 10's noise with it).
+sample loss alone sigma collapses to nothing, and Eq. 10's noise with it), and two terms the
+paper's losses lack and a single camera needs: the root position in the camera frame (in the
+normalized motion the depth is one channel of 136, and pelvis-relative joints ignore it) and
+joint velocities (the estimate jitters without them).
 
-Denoiser (Eq. 13, 14): x_0 loss plus the same joint and reprojection losses on the prediction.
+Denoiser (Eq. 13, 14): x_0 loss plus the same joint, root, velocity and reprojection losses on
+the prediction.
 The tracker in the loop is expensive, so it runs once, before training, over a cache of windows
 (``cache_windows``): for each, the frozen encoder's Gaussians on fresh observations, a random
 timestep t, x_t noised toward those Gaussians (Eq. 10), the real tracker following x_t (the
@@ -68,7 +72,9 @@ class EncoderTrainConfig:
     weight_decay: float = 1e-5
     w_motion: float = 1.0            #: Eq. 5, normalized x
     w_shape: float = 100.0           #: Eq. 6, body scale
-    w_joint: float = 400.0           #: Eq. 7, m^2 (1 / (5 cm)^2)
+    w_joint: float = 400.0           #: Eq. 7, pelvis-relative, m^2 (1 / (5 cm)^2)
+    w_root: float = 100.0            #: root position in the camera frame, m^2 (1 / (10 cm)^2)
+    w_vel: float = 1000.0            #: joint velocities, (m / frame)^2 (1 / (3 cm)^2)
     w_reproj: float = 1000.0         #: Eq. 8, normalized image coordinates squared
     w_kl: float = 1e-3               #: Eq. 9
     w_nll: float = 0.1               #: Gaussian likelihood of x under N(mu, sigma): keeps sigma calibrated
@@ -93,6 +99,8 @@ class DenoiserTrainConfig:
     guided_fraction: float = 0.6     #: share of each batch that are tracked (guided) samples
     drop_gradient: float = 0.2       #: share of guided samples whose gradient is zeroed
     w_joint: float = 400.0
+    w_root: float = 100.0
+    w_vel: float = 1000.0
     w_reproj: float = 1000.0
     reproj_cap: float = 0.1
     seed: int = 1
@@ -232,12 +240,16 @@ class TorchKinematics:
         return sites(self.jb, joint_off), sites(self.cb, coco_off)
 
 
-def kinematic_losses(x_pred_n, batch, fk: TorchKinematics, w_joint, w_reproj, cap) -> dict:
-    """Joint (pelvis-relative) and reprojection losses of normalized predictions (B, H, D)."""
+def kinematic_losses(x_pred_n, batch, fk: TorchKinematics, cfg) -> dict:
+    """Losses on the joints of normalized predictions (B, H, D): pelvis-relative joints, the
+    root position in the camera frame, joint velocities, and the reprojection of COCO sites."""
     joints, coco = fk(fk.denorm(x_pred_n), batch['offsets'])
     gt = batch['joints']
     rel = (joints - joints[..., :1, :]) - (gt - gt[..., :1, :])
     l_joint = (rel ** 2).sum(-1).mean()
+    l_root = ((joints[..., 0, :] - gt[..., 0, :]) ** 2).sum(-1).mean()
+    l_vel = (((joints[:, 1:] - joints[:, :-1]) - (gt[:, 1:] - gt[:, :-1])) ** 2).sum(-1).mean()
+    w_joint, w_reproj, cap = cfg.w_joint, cfg.w_reproj, cfg.reproj_cap
     z = coco[..., 2].clamp_min(0.1)
     uv = torch.stack([coco[..., 0] / z, coco[..., 1] / z], -1)
     kp = batch['keypoints']
@@ -245,7 +257,9 @@ def kinematic_losses(x_pred_n, batch, fk: TorchKinematics, w_joint, w_reproj, ca
     w = kp[..., 2]
     l_reproj = (w * err).sum() / w.sum().clamp_min(1.0)
     mpjpe = rel.norm(dim=-1).mean()
-    return {'joint': w_joint * l_joint, 'reproj': w_reproj * l_reproj, 'mpjpe_mm': 1000.0 * mpjpe}
+    return {'joint': w_joint * l_joint, 'root': cfg.w_root * l_root, 'vel': cfg.w_vel * l_vel,
+            'reproj': w_reproj * l_reproj, 'mpjpe_mm': 1000.0 * mpjpe,
+            'root_mm': 1000.0 * (joints[..., 0, :] - gt[..., 0, :]).norm(dim=-1).mean()}
 
 
 def _tensors(d: dict, mean: np.ndarray, std: np.ndarray, idx=None) -> dict:
@@ -340,7 +354,7 @@ def train_encoder(data_dir: str | Path, out_dir: str | Path, cfg: EncoderTrainCo
     torch.save({'state_dict': model.state_dict(), 'config': _jsonable(model_cfg)}, out / 'encoder.pt')
     (out / 'encoder.json').write_text(json.dumps(summary, indent=1))
     _write_log(log, out / 'encoder_log.csv')
-    _plot(log, ['train_total', 'val_total', 'train_motion', 'train_joint', 'train_reproj'],
+    _plot(log, ['train_total', 'val_total', 'train_motion', 'train_joint', 'train_root', 'train_vel', 'train_reproj'],
           out / 'encoder_loss.png', 'encoder losses')
     return summary
 
@@ -354,12 +368,11 @@ def encoder_losses(model: Encoder, batch: dict, fk: TorchKinematics, cfg: Encode
     l_nll = (0.5 * ((batch['x'] - mean) / std) ** 2 + log_std).mean()
     scale_gt = fk.denorm(batch['x'])[..., SCALE]
     l_shape = ((fk.denorm(mean)[..., SCALE] - scale_gt) ** 2).mean()
-    kin = kinematic_losses(mean, batch, fk, cfg.w_joint, cfg.w_reproj, cfg.reproj_cap)
+    kin = kinematic_losses(mean, batch, fk, cfg)
     l_kl = 0.5 * (mean ** 2 + std ** 2 - 1.0 - 2.0 * log_std).mean()
-    total = (cfg.w_motion * l_motion + cfg.w_nll * l_nll + cfg.w_shape * l_shape + kin['joint'] + kin['reproj']
-             + cfg.w_kl * l_kl)
-    return {'total': total, 'motion': l_motion, 'nll': l_nll, 'shape': l_shape, 'joint': kin['joint'],
-            'reproj': kin['reproj'], 'kl': l_kl, 'mpjpe_mm': kin['mpjpe_mm']}
+    total = (cfg.w_motion * l_motion + cfg.w_nll * l_nll + cfg.w_shape * l_shape + kin['joint'] + kin['root']
+             + kin['vel'] + kin['reproj'] + cfg.w_kl * l_kl)
+    return {'total': total, 'motion': l_motion, 'nll': l_nll, 'shape': l_shape, 'kl': l_kl, **kin}
 
 
 def load_encoder(path: str | Path) -> tuple[Encoder, dict]:
@@ -531,10 +544,10 @@ def denoiser_losses(model: Denoiser, T: dict, idx, alphas, fk, cfg: DenoiserTrai
     per = ((pred - x0) ** 2).mean(dim=(1, 2))
     l_x0 = per.mean()
     batch = {'joints': T['joints'][idx], 'keypoints': T['keypoints'][idx], 'offsets': T['offsets'][idx]}
-    kin = kinematic_losses(pred, batch, fk, cfg.w_joint, cfg.w_reproj, cfg.reproj_cap)
-    total = l_x0 + kin['joint'] + kin['reproj']
+    kin = kinematic_losses(pred, batch, fk, cfg)
+    total = l_x0 + kin['joint'] + kin['root'] + kin['vel'] + kin['reproj']
     ng = guided.sum().clamp_min(1)
-    return {'total': total, 'x0': l_x0, 'joint': kin['joint'], 'reproj': kin['reproj'], 'mpjpe_mm': kin['mpjpe_mm'],
+    return {'total': total, 'x0': l_x0, **kin,
             'x0_guided': (per * guided).sum() / ng, 'x0_plain': (per * ~guided).sum() / (b - guided.sum()).clamp_min(1)}
 
 

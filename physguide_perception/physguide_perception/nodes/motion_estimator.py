@@ -13,7 +13,10 @@ with the shipped ONNX models; each guided denoising step and each commit is a ca
 
 Camera pose in the world (z up, floor at z = 0): parameters ``camera_height``,
 ``camera_pitch_deg`` (down positive), ``camera_roll_deg`` and ``camera_yaw_deg``; the camera
-stands at the world's x-y origin looking along +x turned by the yaw.
+stands at the world's x-y origin looking along +x turned by the yaw. A message on
+``camera_pose`` (geometry_msgs/PoseStamped: the pose of the camera's optical frame, x right,
+y down, z forward, in the world) replaces them from then on, for example from a calibration
+or a localised robot.
 
 Frames are estimated on a worker thread (callbacks only queue them), so the node works with any
 executor. When no frame arrives for ``flush_after_s`` (end of a bag), pending frames are
@@ -30,12 +33,15 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from physguide_msgs.msg import HumanMotion, Keypoints2D, TrackingStatus
 from physguide_msgs.srv import TrackMotion
+
+from physguide_physics.rotations import quat_to_matrix
 
 from ..conversions import keypoints_msg_to_arrays
 from ..keypoints import CheckConfig, check_frame
@@ -123,6 +129,8 @@ class MotionEstimatorNode(Node):
         d('flush_after_s', 0.5, ParameterDescriptor(description='commit pending frames after this long '
                                                                 'without input (end of a stream)', **ro))
         d('reliable', True, ParameterDescriptor(description='reliable QoS on keypoints', **ro))
+        d('camera_wait_s', 2.0, ParameterDescriptor(description='frames wait this long for the first '
+                                                                'camera_info, then get status no_camera_info', **ro))
         gp = lambda n: self.get_parameter(n).value  # noqa: E731
         from physguide_physics.humanoid import build_humanoid
         from physguide_physics.nodes.tracker_node import _load_body
@@ -145,6 +153,9 @@ class MotionEstimatorNode(Node):
         self.seed = int(gp('seed'))
         self.estimator = None
         self._camera = None
+        self._camera_info = None
+        self._waiting: list = []
+        self.camera_wait = float(gp('camera_wait_s'))
         self._last_stamp = None
         self._last_input = None
         self._queue: queue.Queue = queue.Queue()
@@ -154,6 +165,7 @@ class MotionEstimatorNode(Node):
                          reliability=ReliabilityPolicy.RELIABLE if gp('reliable') else ReliabilityPolicy.BEST_EFFORT)
         self.create_subscription(Keypoints2D, 'keypoints', lambda m: self._queue.put(('kp', m)), qos)
         self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info, 10)
+        self.create_subscription(PoseStamped, 'camera_pose', self._on_camera_pose, 10)
         self._kinematic = self.create_publisher(HumanMotion, 'motion/kinematic', 100)
         self._status = self.create_publisher(TrackingStatus, 'motion/status', 100)
         self.create_service(Trigger, 'reset_estimator', self._on_reset)
@@ -168,6 +180,14 @@ class MotionEstimatorNode(Node):
     def _on_camera_info(self, msg: CameraInfo) -> None:
         info = {'k': list(msg.k), 'width': msg.width, 'height': msg.height}
         self._queue.put(('camera', info))
+
+    def _on_camera_pose(self, msg: PoseStamped) -> None:
+        p, q = msg.pose.position, msg.pose.orientation
+        quat = np.array([q.w, q.x, q.y, q.z], dtype=np.float64)
+        if not (np.isfinite(quat).all() and np.isfinite([p.x, p.y, p.z]).all()) or np.linalg.norm(quat) < 1e-6:
+            self.get_logger().error('camera_pose ignored: not a finite pose', throttle_duration_sec=2.0)
+            return
+        self._queue.put(('pose', (quat_to_matrix(quat).T, np.array([p.x, p.y, p.z]))))
 
     def _on_reset(self, _req, resp):
         self._queue.put(('reset', None))
@@ -185,6 +205,10 @@ class MotionEstimatorNode(Node):
             try:
                 kind, item = self._queue.get(timeout=0.05)
             except queue.Empty:
+                while self._waiting and time.monotonic() - self._waiting[0][0] > self.camera_wait:
+                    _, old, _ = self._waiting.pop(0)
+                    self._publish_status(old.header, False, 'no_camera_info',
+                                         f'no camera_info within {self.camera_wait:.1f} s')
                 if (self.estimator is not None and self.estimator.pending and self._last_input is not None
                         and time.monotonic() - self._last_input > self.flush_after):
                     self._guarded(lambda: self._emit(self.estimator.flush()))
@@ -192,7 +216,12 @@ class MotionEstimatorNode(Node):
             if kind == 'stop':
                 return
             if kind == 'camera':
+                self._camera_info = item
                 self._set_camera(item)
+            elif kind == 'pose':
+                self.rotation, self.position = item
+                if self._camera_info is not None:
+                    self._set_camera(self._camera_info)
             elif kind == 'reset':
                 self._guarded(lambda: self._emit(self.estimator.flush()) if self.estimator else None)
                 if self.estimator is not None:
@@ -222,6 +251,9 @@ class MotionEstimatorNode(Node):
         if self.estimator is None:
             self.estimator = SlidingWindowEstimator(self.models, self.humanoid, camera, self.cfg, self.backend,
                                                     seed=self.seed)
+            waiting, self._waiting = self._waiting, []
+            for _, msg, verdict in waiting:
+                self._guarded(lambda: self._push(msg, verdict), msg.header)
         else:
             self.estimator.set_camera(camera)
 
@@ -234,8 +266,17 @@ class MotionEstimatorNode(Node):
             return
         self._last_stamp = stamp
         if self.estimator is None:
-            self._publish_status(msg.header, False, 'no_camera_info', 'no camera_info received yet')
+            # wait a little for camera_info (it may arrive just after the first frames)
+            self._waiting.append((time.monotonic(), msg, verdict))
+            while self._waiting and time.monotonic() - self._waiting[0][0] > self.camera_wait:
+                _, old, _ = self._waiting.pop(0)
+                self._publish_status(old.header, False, 'no_camera_info',
+                                     f'no camera_info within {self.camera_wait:.1f} s')
             return
+        self._push(msg, verdict)
+
+    def _push(self, msg: Keypoints2D, verdict) -> None:
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if verdict.ok:
             kp = verdict.keypoints
         else:

@@ -1,0 +1,37 @@
+"""`physguide demo` end to end on the shipped sample (no data set needed): the whole graph over
+DDS, one joint_states message per input frame with the input's stamp, no NaN, contacts in stance,
+and the pictures written."""
+
+import math
+import re
+
+import numpy as np
+
+from helpers import physguide
+
+from physguide_bringup.bagio import read_messages, typestore
+from physguide_bringup.demo import SAMPLE
+
+
+def test_demo_runs_the_whole_graph(tmp_path):
+    res = physguide('demo', '--out', str(tmp_path), timeout=600)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert 'every input frame accounted for: yes' in res.stdout
+    store = typestore()
+
+    def load(bag, topic):
+        return [store.deserialize_cdr(m.data, m.msgtype) for m in read_messages(bag, [topic])]
+    stamp = lambda m: (m.header.stamp.sec, m.header.stamp.nanosec)   # noqa: E731
+    inputs = load(SAMPLE, '/keypoints')
+    joints = load(tmp_path / 'outputs', '/joint_states')
+    contacts = load(tmp_path / 'outputs', '/contacts')
+    assert len(inputs) == 129
+    assert [stamp(m) for m in joints] == [stamp(m) for m in inputs]
+    assert all(math.isfinite(v) for m in joints for v in m.position)
+    feet = {'left_ankle', 'right_ankle', 'left_foot', 'right_foot'}
+    stance = [any(c.in_contact and c.body_name in feet for c in ca.contacts) for ca in contacts]
+    assert np.mean(stance) > 0.8                           # a walk: a foot is on the floor
+    for name in ('overlay.mp4', 'humanoid.mp4', 'humanoid.png', 'contacts_and_error.png'):
+        assert (tmp_path / name).stat().st_size > 10_000, name
+    success = float(re.search(r'tracking success ([0-9.]+) %', res.stdout).group(1))
+    assert 0.0 <= success <= 100.0
