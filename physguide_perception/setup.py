@@ -20,6 +20,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'keypoint_detector = physguide_perception.nodes.keypoint_detector:main',
             'keypoints_check = physguide_perception.nodes.keypoints_check:main',
             'motion_estimator = physguide_perception.nodes.motion_estimator:main',
         ],

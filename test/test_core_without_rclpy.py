@@ -5,6 +5,7 @@ from helpers import run_python
 CORE_MODULES = [
     'physguide_perception.keypoints',
     'physguide_perception.diffusion',
+    'physguide_perception.detector',
     'physguide_physics.skeleton',
     'physguide_physics.rotations',
     'physguide_physics.datadir',
@@ -27,6 +28,7 @@ CORE_MODULES = [
     'physguide_bringup.bagio',
     'physguide_bringup.sample',
     'physguide_bringup.export',
+    'physguide_bringup.videobag',
 ]
 
 BLOCK_ROS = '''
@@ -61,6 +63,9 @@ assert check_frame('coco17', np.ones(17), np.ones(17), np.ones(17), (10, 10), 1,
 pos = forward_positions(np.tile(np.eye(3), (NUM_JOINTS, 1, 1)), np.zeros((NUM_JOINTS, 3)), np.ones(3))
 assert pos.shape == (NUM_JOINTS, 3)
 assert load_graph(config_file('replay.yaml')).nodes
+assert load_graph(config_file('camera.yaml')).node('keypoint_detector').parameters['static_image_mode'] is False
+from physguide_perception.detector import make_detector
+assert make_detector(static_image_mode=True).detect(np.full((64, 64, 3), 128, np.uint8)) is None
 write_sample_bag({str(tmp_path / "bag")!r}, frames=5)
 assert bag_info({str(tmp_path / "bag")!r}).message_count == 6
 bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rcl_interfaces')]

@@ -28,6 +28,8 @@ NODES: dict[str, NodeSpec] = {spec.executable: spec for spec in (
              'BagPlayerNode', 'plays a rosbag2 bag (MCAP or sqlite3) with its original stamps and /clock'),
     NodeSpec('bag_recorder', 'physguide_bringup', 'physguide_bringup.nodes.bag_recorder',
              'BagRecorderNode', 'records topics to a rosbag2 bag (MCAP by default)'),
+    NodeSpec('keypoint_detector', 'physguide_perception', 'physguide_perception.nodes.keypoint_detector',
+             'KeypointDetectorNode', 'images -> COCO-17 keypoints (MediaPipe Pose from its wheel), one result per image'),
     NodeSpec('keypoints_check', 'physguide_perception', 'physguide_perception.nodes.keypoints_check',
              'KeypointsCheckNode', 'validates 2D keypoints, converts layouts to coco17, one status per frame'),
     NodeSpec('motion_estimator', 'physguide_perception', 'physguide_perception.nodes.motion_estimator',

@@ -14,7 +14,7 @@ def _graph(**extra):
 
 
 def test_shipped_configs_are_valid():
-    for name in ('graph.yaml', 'replay.yaml'):
+    for name in ('graph.yaml', 'replay.yaml', 'camera.yaml'):
         g = load_graph(config_file(name))
         assert g.nodes, name
     replay = load_graph(config_file('replay.yaml'))

@@ -28,3 +28,21 @@ def coco17_to_keypoints_msg(header, keypoints: np.ndarray, image_size, person_id
     msg.x, msg.y, msg.confidence = kp[:, 0].tolist(), kp[:, 1].tolist(), kp[:, 2].tolist()
     msg.image_width, msg.image_height = int(image_size[0]), int(image_size[1])
     return msg
+
+
+def image_msg_to_rgb(msg) -> np.ndarray:
+    """sensor_msgs/Image (rgb8, bgr8 or mono8) -> (H, W, 3) uint8 RGB; raises
+    :class:`physguide_perception.detector.ImageError` (reason bad_encoding or bad_image)."""
+    from .detector import image_to_rgb
+    return image_to_rgb(msg.data, msg.width, msg.height, msg.step, msg.encoding)
+
+
+def empty_keypoints_msg(header, image_size):
+    """The explicit 'no person' Keypoints2D: layout coco17, empty arrays, person_id -1."""
+    from physguide_msgs.msg import Keypoints2D
+    msg = Keypoints2D()
+    msg.header = header
+    msg.layout = 'coco17'
+    msg.person_id = -1
+    msg.image_width, msg.image_height = int(image_size[0]), int(image_size[1])
+    return msg

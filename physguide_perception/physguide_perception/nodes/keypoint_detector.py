@@ -1,0 +1,164 @@
+"""keypoint_detector: camera images -> COCO-17 keypoints, one result per image.
+
+Subscribes ``image`` (sensor_msgs/Image: rgb8, bgr8 or mono8) and, optionally,
+``camera_info`` (sensor_msgs/CameraInfo). Runs a 2D detector
+(:mod:`physguide_perception.detector`; default MediaPipe Pose with the model
+inside the mediapipe wheel) and publishes, for every image it receives:
+
+* ``keypoints`` (physguide_msgs/Keypoints2D, layout ``coco17``, the image's
+  header): the person's keypoints in pixels with confidences; an explicit
+  empty message (no keypoints, ``person_id`` -1) when there is no person or the
+  image cannot be used;
+* ``keypoints/detector_status`` (physguide_msgs/TrackingStatus, the image's
+  header): reason ``ok``, ``no_person``, ``bad_encoding`` (an encoding other
+  than rgb8, bgr8, mono8), ``bad_image`` (size, step and data disagree) or
+  ``detector_error``.
+
+So every image yields exactly one keypoints and one status message. When a
+camera_info has arrived and its size differs from the image's (a scaled
+stream), the keypoints are scaled to the camera_info's pixel grid, so they
+match its intrinsics, and image_width/height are the camera_info's.
+
+Images use the sensor-data profile by default (best effort, shallow queue: a
+detector slower than the camera skips to the newest frame); keypoints and
+status are reliable, which both reliable and best-effort subscribers accept.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image
+
+from physguide_msgs.msg import Keypoints2D, TrackingStatus
+
+from ..conversions import coco17_to_keypoints_msg, empty_keypoints_msg, image_msg_to_rgb, stamp_to_ns
+from ..detector import DETECTORS, DetectorError, ImageError, make_detector
+
+_UNIT = [FloatingPointRange(from_value=0.0, to_value=1.0)]
+
+
+class KeypointDetectorNode(Node):
+
+    def __init__(self, *, node_name: str = 'keypoint_detector', **kwargs):
+        super().__init__(node_name, **kwargs)
+        d = self.declare_parameter
+        d('detector', 'mediapipe_pose', ParameterDescriptor(
+            description=f'detector implementation: {", ".join(sorted(DETECTORS))}', read_only=True))
+        d('static_image_mode', False, ParameterDescriptor(
+            description='true: detect afresh in every image; false: track the person across frames (video)',
+            read_only=True))
+        d('model_complexity', 1, ParameterDescriptor(
+            description='MediaPipe landmark model: 0 lite, 1 full, 2 heavy (the mediapipe wheel ships 1)',
+            integer_range=[IntegerRange(from_value=0, to_value=2)], read_only=True))
+        d('smooth_landmarks', True, ParameterDescriptor(
+            description='temporal smoothing of the landmarks (video mode)', read_only=True))
+        d('min_detection_confidence', 0.5, ParameterDescriptor(
+            description='person detector score needed to report a person', floating_point_range=_UNIT,
+            read_only=True))
+        d('min_tracking_confidence', 0.5, ParameterDescriptor(
+            description='landmark score needed to keep tracking in video mode (below: detect again)',
+            floating_point_range=_UNIT, read_only=True))
+        d('image_reliable', False, ParameterDescriptor(
+            description='reliable QoS on image and camera_info (false: sensor-data best effort, which also '
+                        'receives from reliable publishers)', read_only=True))
+        d('image_qos_depth', 5, ParameterDescriptor(
+            description='image queue depth (older images are skipped when the detector falls behind)',
+            integer_range=[IntegerRange(from_value=1, to_value=1000)], read_only=True))
+        d('qos_depth', 100, ParameterDescriptor(description='keypoints and status queue depth (reliable)',
+                                                read_only=True))
+        p = self.get_parameter
+        settings = dict(static_image_mode=bool(p('static_image_mode').value),
+                        model_complexity=int(p('model_complexity').value),
+                        smooth_landmarks=bool(p('smooth_landmarks').value),
+                        min_detection_confidence=float(p('min_detection_confidence').value),
+                        min_tracking_confidence=float(p('min_tracking_confidence').value))
+        self._static = settings['static_image_mode']
+        self.detector = make_detector(str(p('detector').value), **settings)   # DetectorError: node fails to start
+
+        image_qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=int(p('image_qos_depth').value),
+            reliability=ReliabilityPolicy.RELIABLE if p('image_reliable').value else ReliabilityPolicy.BEST_EFFORT)
+        out_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(p('qos_depth').value),
+                             reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(Image, 'image', self._on_image, image_qos)
+        self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info, image_qos)
+        self._pub = self.create_publisher(Keypoints2D, 'keypoints', out_qos)
+        self._status = self.create_publisher(TrackingStatus, 'keypoints/detector_status', out_qos)
+        self._camera_size: tuple[int, int] | None = None
+        self._last_stamp: int | None = None
+        self.counts: dict[str, int] = {}
+        self.get_logger().info(f'{p("detector").value} ready '
+                               f'({"static images" if self._static else "video, tracking across frames"})')
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        size = (int(msg.width), int(msg.height))
+        if size[0] > 0 and size[1] > 0:
+            if size != self._camera_size:
+                self.get_logger().info(f'camera_info: keypoints on a {size[0]}x{size[1]} pixel grid')
+            self._camera_size = size
+
+    def _on_image(self, msg: Image) -> None:
+        image_size = (int(msg.width), int(msg.height))
+        out_size = self._camera_size or image_size
+        stamp = stamp_to_ns(msg.header.stamp)
+        if not self._static and self._last_stamp is not None and stamp < self._last_stamp:
+            self.get_logger().info('image stamps went back (a new sequence): tracking restarts')
+            self.detector.reset()
+        self._last_stamp = stamp
+        keypoints = None
+        try:
+            rgb = image_msg_to_rgb(msg)
+            keypoints = self.detector.detect(rgb)
+            reason, text = ('ok', '') if keypoints is not None else ('no_person', 'no person in this image')
+        except ImageError as err:
+            reason, text = err.reason, str(err)
+        except (DetectorError, RuntimeError, ValueError) as err:   # mediapipe raises RuntimeError / ValueError
+            reason, text = 'detector_error', f'detector failed: {err}'
+        if reason not in ('ok', 'no_person'):
+            self.get_logger().warning(f'image {stamp} ns rejected: {reason}: {text}', throttle_duration_sec=1.0)
+        self.counts[reason] = self.counts.get(reason, 0) + 1
+        if keypoints is not None:
+            if out_size != image_size:
+                keypoints = keypoints.copy()
+                keypoints[:, 0] *= out_size[0] / image_size[0]
+                keypoints[:, 1] *= out_size[1] / image_size[1]
+            self._pub.publish(coco17_to_keypoints_msg(msg.header, keypoints, out_size, person_id=0))
+        else:
+            self._pub.publish(empty_keypoints_msg(msg.header, out_size))
+        status = TrackingStatus()
+        status.header = msg.header
+        status.success = reason == 'ok'
+        status.tracking_error = -1.0
+        status.reason = reason
+        status.message = text if keypoints is None else \
+            f'{int(np.sum(keypoints[:, 2] >= 0.5))} of 17 keypoints at confidence >= 0.5'
+        self._status.publish(status)
+
+    def destroy_node(self):
+        self.detector.close()
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    import sys
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    try:
+        with rclpy.init(args=args):
+            try:
+                node = KeypointDetectorNode()
+            except Exception as err:  # noqa: BLE001 - one line, no traceback
+                print(f'keypoint_detector: failed to start: {err}', file=sys.stderr, flush=True)
+                return 1
+            rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
