@@ -4,6 +4,7 @@
     physguide bag play <bag> [--rate R] [--loop] [--start-offset S]
     physguide bag record -o <bag> [--storage mcap|sqlite3] <topics...>
     physguide bag info <bag>
+    physguide bag from-video <video> -o <bag> [--fps F] [--camera-info yaml | --fov deg] [--keypoints]
     physguide data build --mocap <dir> --out <dir> [--json report.json]
     physguide data synth --clip <id> --out <bag>
     physguide data show <clip> [--robot g1]
@@ -112,6 +113,25 @@ def cmd_bag_record(args) -> int:
               'max_messages': int(args.max_messages)}
     return run_standalone(BagRecorderNode, label='physguide bag record: error',
                           parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+
+
+def cmd_bag_from_video(args) -> int:
+    from .bagio import BagError
+    from .videobag import VideoBagError, load_camera_yaml, write_video_bag
+    prog = 'physguide bag from-video'
+    try:
+        camera = load_camera_yaml(args.camera_info) if args.camera_info else None
+        s = write_video_bag(args.video, args.output, fps=args.fps, camera=camera, fov_deg=args.fov,
+                            keypoints=args.keypoints, max_frames=args.max_frames, storage=args.storage,
+                            frame_id=args.frame_id, start_s=args.start, progress=not args.no_progress)
+    except (VideoBagError, BagError) as err:
+        return _err(prog, str(err))
+    except Exception as err:  # noqa: BLE001 - the detector or the video library failing: one line
+        return _err(prog, f'{type(err).__name__}: {err}')
+    topics = '/image, /camera_info' + (f', /keypoints ({s["with_person"]} with a person)' if s['keypoints'] else '')
+    print(f'wrote {s["out"]}: {s["frames"]} frames of {s["width"]}x{s["height"]} over {s["duration_s"]:.3f} s '
+          f'({s["fps"]:.2f} fps), fx {s["fx"]:.1f} px; topics {topics}')
+    return 0
 
 
 # --- demo ------------------------------------------------------------------------
@@ -396,6 +416,37 @@ def build_parser() -> argparse.ArgumentParser:
                                        'Exit 1 with a clear message for a missing, truncated or corrupt bag.')
     info.add_argument('bag', help='bag directory')
     info.set_defaults(func=cmd_bag_info)
+
+    fv = bsub.add_parser('from-video', help='a video file as a bag of image and camera_info (and keypoints)',
+                         description='Decode a video with OpenCV and write every frame as /image '
+                                     '(sensor_msgs/Image, rgb8) and /camera_info (sensor_msgs/CameraInfo), and with '
+                                     '--keypoints also /keypoints (physguide_msgs/Keypoints2D, COCO-17, from the '
+                                     'keypoint_detector\'s MediaPipe model; empty when nobody is seen). Stamps are '
+                                     'the video\'s frame times from --start (the first frame at --start); where the '
+                                     'file has none, frame index / frame rate. Exit 1 with one line for a missing '
+                                     'or unreadable video or a bad camera yaml.',
+                         epilog='An uncompressed 640x480 rgb8 frame takes 0.9 MB in the bag: 30 s at 30 fps is '
+                                'about 830 MB; use --max-frames for a short sample.')
+    fv.add_argument('video', help='video file (anything OpenCV\'s FFmpeg reads: mp4, avi, mkv, mov, ...)')
+    fv.add_argument('--output', '-o', required=True, help='bag directory to create')
+    fv.add_argument('--fps', type=float, help='frame rate to stamp with (frame k at k / FPS); overrides the '
+                    'file\'s frame times and rate, for files whose rate is missing or wrong')
+    cam = fv.add_mutually_exclusive_group()
+    cam.add_argument('--camera-info', metavar='YAML', help='ROS camera_info YAML for the video\'s resolution '
+                     '(image_width, image_height, camera_matrix, distortion_model, distortion_coefficients, '
+                     'rectification_matrix, projection_matrix), as camera_calibration writes it')
+    cam.add_argument('--fov', type=float, default=60.0, metavar='DEG',
+                     help='without --camera-info: a pinhole with this horizontal field of view, principal point '
+                          'at the centre, no distortion (default 60)')
+    fv.add_argument('--keypoints', action='store_true', help='also write /keypoints from the detector '
+                    '(MediaPipe Pose in video mode, about 30 ms per 640x480 frame on one core)')
+    fv.add_argument('--max-frames', type=int, default=0, metavar='N', help='stop after N frames (default: all)')
+    fv.add_argument('--storage', '-s', choices=('mcap', 'sqlite3'), default='mcap', help='default mcap')
+    fv.add_argument('--start', type=float, default=0.0, metavar='SECONDS',
+                    help='stamp of the first frame, in seconds (default 0)')
+    fv.add_argument('--frame-id', default='camera_optical', help='header frame_id (default camera_optical)')
+    fv.add_argument('--no-progress', action='store_true', help='no progress bar')
+    fv.set_defaults(func=cmd_bag_from_video)
 
     besub = _group(sub, 'bench', 'benchmarks (they print figures; tests check correctness)',
                    'Benchmarks of the stack. Each is bounded in count and time and talks over loopback only.',
