@@ -154,3 +154,46 @@ def test_frames_without_times_are_counted_at_the_container_rate():
     assert [t for _k, t, _f in read_frames(_TimelessCapture(3, 0.0), fps=10.0)] == [0.0, 0.1, 0.2]
     with pytest.raises(VideoBagError, match='give --fps'):
         list(read_frames(_TimelessCapture(3, 0.0)))
+
+
+def test_video_bag_played_through_the_detector_node(video, tmp_path):
+    """from-video's bag through bag_player -> keypoint_detector -> bag_recorder over DDS: one keypoints
+    and one status per frame at the frame's stamp, the same keypoints as from-video --keypoints."""
+    bag = tmp_path / 'images'
+    write_video_bag(video, bag, keypoints=True, progress=False)
+    out = tmp_path / 'out'
+    graph = tmp_path / 'graph.yaml'
+    graph.write_text(f'''
+graph:
+  name: video_replay
+  stop_when_finished: [bag_player]
+  drain_s: 1.5
+  nodes:
+    - {{name: bag_recorder, executable: bag_recorder}}
+    - {{name: keypoint_detector, executable: keypoint_detector, remappings: {{keypoints: detected}}}}
+    - {{name: bag_player, executable: bag_player}}
+bag_recorder:
+  ros__parameters:
+    output: {out}
+    topics: [detected, keypoints/detector_status]
+bag_player:
+  ros__parameters:
+    bag: {bag}
+    topics: [/image, /camera_info]
+    wait_for_subscribers: true
+    wait_for_topics: [image]
+    start_delay: 1.0              # the recorder subscribes to the detector's outputs meanwhile
+keypoint_detector:
+  ros__parameters:
+    image_reliable: true
+''')
+    res = physguide('run', '-c', str(graph), '--processes', timeout=120)
+    assert res.returncode == 0, res.stderr[-3000:]
+    detected, status, offline = _decode(out, '/detected'), _decode(out, '/keypoints/detector_status'), \
+        _decode(bag, '/keypoints')
+    assert [_stamp_ns(m) for m in detected] == [_stamp_ns(m) for m in status] == [_stamp_ns(m) for m in offline]
+    assert len(detected) == FRAMES and {m.reason for m in status} == {'ok'}
+    for live, pre in zip(detected, offline):
+        assert (live.image_width, live.image_height) == (W, H)
+        np.testing.assert_allclose(live.x, pre.x, atol=1e-3)
+        np.testing.assert_allclose(live.y, pre.y, atol=1e-3)

@@ -121,3 +121,13 @@ def test_every_image_gets_one_keypoints_and_one_status(tmp_path):
     assert (m['w'], m['h']) == (1024, 1024)
     assert abs(m['x'][0] - 2 * kps[10]['x'][0]) < 1e-2 and abs(m['y'][0] - 2 * kps[10]['y'][0]) < 1e-2
     assert 'bad_encoding' in err and 'yuv422' in err                       # logged
+
+
+def test_a_model_the_wheel_does_not_ship_is_refused_at_start(tmp_path):
+    from helpers import physguide
+    graph = tmp_path / 'graph.yaml'
+    graph.write_text(GRAPH.replace('static_image_mode: true', 'model_complexity: 2'))
+    res = physguide('run', '-c', str(graph), timeout=60)
+    assert res.returncode == 1
+    assert "node 'keypoint_detector' (keypoint_detector) failed to start: model_complexity 2" in res.stderr
+    assert 'not in the installed mediapipe package (shipped: 1)' in res.stderr

@@ -76,17 +76,20 @@ class KeypointDetectorNode(Node):
                         min_detection_confidence=float(p('min_detection_confidence').value),
                         min_tracking_confidence=float(p('min_tracking_confidence').value))
         self._static = settings['static_image_mode']
-        self.detector = make_detector(str(p('detector').value), **settings)   # DetectorError: node fails to start
 
         image_qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=int(p('image_qos_depth').value),
             reliability=ReliabilityPolicy.RELIABLE if p('image_reliable').value else ReliabilityPolicy.BEST_EFFORT)
         out_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(p('qos_depth').value),
                              reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(Image, 'image', self._on_image, image_qos)
-        self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info, image_qos)
+        # outputs first, then the model, then the inputs: by the time an image publisher sees this
+        # node subscribed, recorders and other consumers have had the model's loading time to
+        # discover and subscribe to the outputs
         self._pub = self.create_publisher(Keypoints2D, 'keypoints', out_qos)
         self._status = self.create_publisher(TrackingStatus, 'keypoints/detector_status', out_qos)
+        self.detector = make_detector(str(p('detector').value), **settings)   # DetectorError: node fails to start
+        self.create_subscription(Image, 'image', self._on_image, image_qos)
+        self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info, image_qos)
         self._camera_size: tuple[int, int] | None = None
         self._last_stamp: int | None = None
         self.counts: dict[str, int] = {}
@@ -138,7 +141,9 @@ class KeypointDetectorNode(Node):
         self._status.publish(status)
 
     def destroy_node(self):
-        self.detector.close()
+        detector = getattr(self, 'detector', None)      # absent when the model failed to load
+        if detector is not None:
+            detector.close()
         return super().destroy_node()
 
 
