@@ -34,6 +34,16 @@ bench: setup
 	  $(PY) -m physguide_bringup.cli bench tracker --data build/data --json build/bench/tracker.json --no-progress
 	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 \
 	  $(PY) -m physguide_bringup.cli bench retarget --data build/data --json build/bench/retarget.json --no-progress
+	$(PY) -m physguide_bringup.cli eval --split test --data build/data --json build/bench/eval.json \
+	  --plots build/bench/eval_plots --no-progress
+	rm -rf build/bench/synth_94_01
+	$(PY) -m physguide_bringup.cli data synth --clip 94_01 --data build/data -o build/bench/synth_94_01 --seed 1
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(PY) -m physguide_bringup.cli bench graph \
+	  --bag build/bench/synth_94_01 --body "$$($(PY) -c 'import json; r = json.load(open("build/data/index.json")); \
+	  print("build/data/bodies/" + next(c["body"] for c in r["clips"] if c["clip"].endswith("94_01")) + ".json")')" \
+	  --json build/bench/graph.json
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(PY) -m physguide_bringup.cli bench soak --minutes 10 --rate 2 \
+	  --json build/bench/soak.json
 
 clean:
 	rm -rf build

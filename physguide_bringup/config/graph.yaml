@@ -36,7 +36,7 @@ motion_estimator:
     stride: 4               # new frames between estimates
     lookahead: 4            # newest frames kept uncommitted (future context)
     steps: 5                # reverse diffusion steps T
-    guided: 3               # physics-guided steps s (the last s of T)
+    guided: 1               # physics-guided steps s (the last s of T; the best of the measured s)
     gradient: true          # reprojection gradient in the denoiser's condition
     physics: true           # false: kinematic output only (motion/kinematic), no tracking
     max_gap: 15             # frames without a detection before the person counts as gone

@@ -2,10 +2,12 @@
 
 A keypoint bag (default: the shipped sample; ``make bench`` uses a longer synthetic bag of a
 test clip) is played through bag_player -> motion_estimator <-> physics_tracker at 30 Hz
-(playback rate 1) and as fast as the player goes (``--fast-rate``, default 4, i.e. 120 Hz
-offered). A probe node in this process subscribes the input ``keypoints`` and the output
-``joint_states`` and records when each arrives (wall clock), matched by stamp. Reported per
-case:
+(playback rate 1) and faster (``--fast-rate``, default 4, i.e. 120 Hz offered); then an image
+bag (``--video``, default a generated one: scikit-image's astronaut photograph, panned) through
+keypoint_detector -> motion_estimator <-> physics_tracker at 30 Hz, the camera pose from the
+estimator's parameters. A probe node subscribes the input (``keypoints`` or ``image``) and the
+output ``joint_states`` and records when each arrives (wall clock), matched by stamp. Reported
+per case:
 
 * ``frames_in`` / ``frames_out`` and ``dropped`` (inputs without a joint_states message);
 * ``sustained_fps``: outputs over the time from the first input to the last output;
@@ -33,22 +35,42 @@ import yaml
 from .demo import SAMPLE, SAMPLE_BODY
 
 
-def _graph(bag: Path, body: Path, rate: float, extra: dict) -> dict:
-    est = {'body': str(body), 'flush_after_s': 0.5, **extra}
+def _graph(bag: Path, body: Path | None, rate: float, extra: dict, images: bool) -> dict:
+    est = {'body': str(body or ''), 'flush_after_s': 0.5, **extra}
+    nodes = [{'name': 'physics_tracker', 'executable': 'physics_tracker'},
+             {'name': 'motion_estimator', 'executable': 'motion_estimator',
+              'remappings': {} if images else {'camera_pose': 'ground_truth/camera_pose'}},
+             {'name': 'bag_player', 'executable': 'bag_player'}]
+    if images:
+        nodes.insert(0, {'name': 'keypoint_detector', 'executable': 'keypoint_detector'})
+        topics = ['/image', '/camera_info']
+    else:
+        topics = ['/keypoints', '/camera_info', '/ground_truth/camera_pose']
     return {
-        'graph': {'name': 'bench', 'stop_when_finished': ['bag_player'], 'drain_s': 3.0,
-                  'nodes': [{'name': 'physics_tracker', 'executable': 'physics_tracker'},
-                            {'name': 'motion_estimator', 'executable': 'motion_estimator',
-                             'remappings': {'camera_pose': 'ground_truth/camera_pose'}},
-                            {'name': 'bag_player', 'executable': 'bag_player'}]},
-        'physics_tracker': {'ros__parameters': {'body': str(body), 'publish_tf': False}},
+        'graph': {'name': 'bench', 'stop_when_finished': ['bag_player'], 'drain_s': 3.0, 'nodes': nodes},
+        'physics_tracker': {'ros__parameters': {'body': str(body or ''), 'publish_tf': False}},
         'motion_estimator': {'ros__parameters': est},
-        'bag_player': {'ros__parameters': {'bag': str(bag), 'rate': float(rate),
-                                           'topics': ['/keypoints', '/camera_info', '/ground_truth/camera_pose'],
-                                           'wait_for_subscribers': True,
-                                           'wait_for_topics': ['/keypoints', '/camera_info'],
+        'bag_player': {'ros__parameters': {'bag': str(bag), 'rate': float(rate), 'topics': topics,
+                                           'wait_for_subscribers': True, 'wait_for_topics': topics[:2],
                                            'wait_timeout': 30.0, 'start_delay': 1.0}},
     }
+
+
+def person_video(path: Path, frames: int = 150, fps: float = 30.0) -> Path:
+    """A small test video: scikit-image's astronaut photograph, panned a little every frame."""
+    import cv2
+    from skimage import data
+    img = cv2.cvtColor(data.astronaut(), cv2.COLOR_RGB2BGR)           # 512 x 512
+    canvas = np.full((480, 640, 3), 40, np.uint8)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'MJPG'), fps, (640, 480))
+    for f in range(frames):
+        frame = canvas.copy()
+        dx = int(40 + 30 * np.sin(2 * np.pi * f / frames))
+        crop = img[32:480]
+        frame[16:16 + crop.shape[0], dx:dx + 512] = crop
+        writer.write(frame)
+    writer.release()
+    return path
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -80,10 +102,10 @@ def _node_pids(parent: int) -> dict[str, int]:
 
 
 class _Probe:
-    def __init__(self):
+    def __init__(self, images: bool = False):
         import rclpy
         from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import JointState
+        from sensor_msgs.msg import Image, JointState
 
         from physguide_msgs.msg import Keypoints2D
         self._rclpy = rclpy
@@ -93,7 +115,11 @@ class _Probe:
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.inputs: dict[int, float] = {}
         self.outputs: dict[int, float] = {}
-        self.node.create_subscription(Keypoints2D, 'keypoints', lambda m: self._got(self.inputs, m), qos)
+        if images:
+            self.node.create_subscription(Image, 'image', lambda m: self._got(self.inputs, m),
+                                          QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT))
+        else:
+            self.node.create_subscription(Keypoints2D, 'keypoints', lambda m: self._got(self.inputs, m), qos)
         self.node.create_subscription(JointState, 'joint_states', lambda m: self._got(self.outputs, m), qos)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -118,18 +144,19 @@ class _Probe:
         self._rclpy.shutdown(context=self.context)
 
 
-def run_case(probe: _Probe, bag: Path, body: Path, rate: float, late_ms: float, extra: dict) -> dict:
+def run_case(probe: _Probe, bag: Path, body: Path | None, rate: float, late_ms: float, extra: dict,
+             images: bool = False) -> dict:
     probe.reset()
     with tempfile.TemporaryDirectory(prefix='physguide-bench-') as tmp:
         cfg = Path(tmp) / 'graph.yaml'
-        cfg.write_text(yaml.safe_dump(_graph(bag, body, rate, extra)))
+        cfg.write_text(yaml.safe_dump(_graph(bag, body, rate, extra, images)))
         proc = subprocess.Popen([sys.executable, '-m', 'physguide_bringup.cli', 'run', '-c', str(cfg), '--processes'],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         pids, cpu0, t0 = {}, {}, None
         while proc.poll() is None:
             if not pids:
                 found = _node_pids(proc.pid)
-                if len(found) == 3:
+                if len(found) == (4 if images else 3):
                     pids = found
                     cpu0 = {n: _cpu_seconds(p) for n, p in pids.items()}
                     t0 = time.monotonic()
@@ -158,24 +185,146 @@ def run_case(probe: _Probe, bag: Path, body: Path, rate: float, late_ms: float, 
 
 
 def run_bench(bag: str | Path | None = None, body: str | Path | None = None, fast_rate: float = 4.0,
-              late_ms: float = 200.0, json_path: str | None = None, extra: dict | None = None) -> int:
+              late_ms: float = 200.0, json_path: str | None = None, extra: dict | None = None,
+              video: str | Path | None = None, images: bool = True) -> int:
+    """Keypoint input (30 Hz and fast), then image input through the detector (30 Hz)."""
     bag = Path(bag) if bag else SAMPLE
-    body = Path(body) if body else SAMPLE_BODY
-    probe = _Probe()
+    body = Path(body) if body else (SAMPLE_BODY if bag == SAMPLE else None)
     results = {'bag': str(bag), 'estimator': extra or {}, 'cases': {}}
-    try:
-        for name, rate in (('30hz', 1.0), ('fast', fast_rate)):
-            r = run_case(probe, bag, body, rate, late_ms, extra or {})
+    cases = [('keypoints_30hz', bag, body, 1.0, False), ('keypoints_fast', bag, body, fast_rate, False)]
+    with tempfile.TemporaryDirectory(prefix='physguide-bench-video-') as tmp:
+        if images:
+            from .videobag import write_video_bag
+            src = Path(video) if video else person_video(Path(tmp) / 'person.avi')
+            image_bag = Path(tmp) / 'images'
+            write_video_bag(src, image_bag, progress=False, start_s=100.0)
+            results['video'] = str(video) if video else 'scikit-image astronaut, panned (generated)'
+            cases.append(('images_30hz', image_bag, None, 1.0, True))
+        for name, b, bd, rate, img in cases:
+            probe = _Probe(images=img)
+            try:
+                r = run_case(probe, b, bd, rate, late_ms, extra or {}, img)
+            finally:
+                probe.close()
             results['cases'][name] = r
             lat = r['latency_ms']
-            print(f'{name:>5}: offered {r["offered_hz"]:.0f} Hz, {r["frames_out"]}/{r["frames_in"]} frames out, '
+            print(f'{name:>15}: offered {r["offered_hz"]:.0f} Hz, {r["frames_out"]}/{r["frames_in"]} frames out, '
                   f'sustained {r["sustained_fps"]:.1f} fps, latency p50 {lat["p50"]} ms p95 {lat["p95"]} ms '
                   f'max {lat["max"]} ms, {r["late"]} late (> {late_ms:.0f} ms), dropped {r["dropped"]}; CPU % '
                   + ', '.join(f'{n} {v}' for n, v in sorted(r['cpu_percent'].items())), flush=True)
-    finally:
-        probe.close()
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
         Path(json_path).write_text(json.dumps(results, indent=1))
+        print(f'wrote: {json_path}')
+    return 0
+
+
+# --- soak --------------------------------------------------------------------------------------
+def write_soak_bag(source: Path, out: Path, minutes: float, rate: float, gap_s: float = 1.0) -> int:
+    """``source`` (a synthetic keypoint bag) repeated with continuing stamps until it lasts
+    ``minutes`` of wall time at playback ``rate``, with ``gap_s`` of empty frames between
+    repetitions (the person leaves and comes back: the estimator ends the track and restarts)."""
+    from .bagio import BagWriter, read_messages, typestore
+    store = typestore()
+    msgs = [(m.topic, m.msgtype, m.log_time_ns, store.deserialize_cdr(m.data, m.msgtype))
+            for m in read_messages(source, ['/keypoints', '/camera_info', '/ground_truth/camera_pose'])]
+    t0 = msgs[0][2]
+    span = msgs[-1][2] - t0
+    period = 1_000_000_000 // 30
+    total = int(minutes * 60e9 * rate)
+    frames = 0
+    with BagWriter(out, 'mcap') as bag:
+        for topic, msgtype in {(m[0], m[1]) for m in msgs}:
+            bag.add_topic(topic, msgtype)
+        offset = 0
+        kp_template = next(m for m in msgs if m[0] == '/keypoints')[3]
+        while offset < total:
+            for topic, msgtype, t, msg in msgs:
+                ts = t + offset
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ts, 1_000_000_000)
+                bag.write(topic, ts, store.serialize_cdr(msg, msgtype))
+                frames += topic == '/keypoints'
+            # the gap: empty detections
+            for k in range(1, int(gap_s * 30) + 1):
+                ts = t0 + offset + span + k * period
+                empty = kp_template
+                empty.header.stamp.sec, empty.header.stamp.nanosec = divmod(ts, 1_000_000_000)
+                x, y, c, pid = empty.x, empty.y, empty.confidence, empty.person_id
+                empty.x = empty.y = empty.confidence = np.zeros(0, np.float32)
+                empty.person_id = -1
+                bag.write('/keypoints', ts, store.serialize_cdr(empty, 'physguide_msgs/msg/Keypoints2D'))
+                empty.x, empty.y, empty.confidence, empty.person_id = x, y, c, pid
+                frames += 1
+            offset += span + int((gap_s * 30 + 1) * period)
+    return frames
+
+
+def _rss_mb(pid: int) -> float:
+    try:
+        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+            if line.startswith('VmRSS:'):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float('nan')
+
+
+def run_soak(bag: Path, body: Path, minutes: float, rate: float, json_path: str | None = None,
+             extra: dict | None = None) -> int:
+    """Replay a long bag at ``rate``; memory per node and latency per minute."""
+    with tempfile.TemporaryDirectory(prefix='physguide-soak-') as tmp:
+        soak = Path(tmp) / 'soak'
+        frames = write_soak_bag(bag, soak, minutes, rate)
+        print(f'soak input: {frames} keypoint frames, {frames / (30.0 * rate) / 60:.1f} min at {30 * rate:.0f} Hz',
+              flush=True)
+        probe = _Probe()
+        samples = []
+        cfg = Path(tmp) / 'graph.yaml'
+        cfg.write_text(yaml.safe_dump(_graph(soak, body, rate, extra or {}, False)))
+        proc = subprocess.Popen([sys.executable, '-m', 'physguide_bringup.cli', 'run', '-c', str(cfg), '--processes'],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        try:
+            pids, t_next = {}, time.monotonic()
+            while proc.poll() is None:
+                if not pids:
+                    found = _node_pids(proc.pid)
+                    pids = found if len(found) == 3 else {}
+                if pids and time.monotonic() >= t_next:
+                    samples.append((time.monotonic(), {n: _rss_mb(p) for n, p in pids.items()}))
+                    t_next += 10.0
+                time.sleep(0.2)
+            err = proc.stderr.read()
+        finally:
+            if proc.poll() is None:
+                proc.terminate()
+                proc.wait(timeout=30)
+            probe.close()
+        if proc.returncode != 0:
+            raise RuntimeError(f'physguide run failed ({proc.returncode}): {err.strip().splitlines()[-3:]}')
+    ins, outs = probe.inputs, probe.outputs
+    start = min(ins.values()) if ins else 0.0
+    per_min = {}
+    for s, t in ins.items():
+        if s in outs:
+            per_min.setdefault(int((t - start) // 60), []).append((outs[s] - t) * 1000.0)
+    minutes_rows = [{'minute': m, 'frames': len(v), 'p50_ms': round(float(np.percentile(v, 50)), 1),
+                     'p95_ms': round(float(np.percentile(v, 95)), 1)} for m, v in sorted(per_min.items())]
+    rss = {}
+    if len(samples) >= 2:
+        first = next((s for s in samples if s[0] - samples[0][0] >= 60.0), samples[0])
+        rss = {n: {'after_1_min_mb': round(first[1][n], 1), 'end_mb': round(samples[-1][1][n], 1),
+                   'growth_mb': round(samples[-1][1][n] - first[1][n], 1)} for n in samples[-1][1]}
+    result = {'frames_in': len(ins), 'frames_out': len(outs), 'dropped': sum(1 for s in ins if s not in outs),
+              'rate': rate, 'latency_per_minute': minutes_rows, 'rss': rss,
+              'latency_drift_ms': round(minutes_rows[-1]['p50_ms'] - minutes_rows[0]['p50_ms'], 1)
+              if minutes_rows else None}
+    for r in minutes_rows:
+        print(f'  minute {r["minute"]:>2}: {r["frames"]} frames, latency p50 {r["p50_ms"]} ms, p95 {r["p95_ms"]} ms')
+    print(f'soak: {result["frames_out"]}/{result["frames_in"]} frames out, latency drift (p50, last minute - first) '
+          f'{result["latency_drift_ms"]} ms; memory growth after the first minute: '
+          + ', '.join(f'{n} {v["growth_mb"]:+.1f} MB (end {v["end_mb"]:.0f} MB)' for n, v in sorted(rss.items())))
+    if json_path:
+        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(json_path).write_text(json.dumps(result, indent=1))
         print(f'wrote: {json_path}')
     return 0

@@ -358,9 +358,22 @@ def cmd_bench_graph(args) -> int:
         key, _, value = item.partition('=')
         extra[key] = yaml.safe_load(value)
     try:
-        return run_bench(args.bag, args.body, args.fast_rate, args.late_ms, args.json, extra)
+        return run_bench(args.bag, args.body, args.fast_rate, args.late_ms, args.json, extra, args.video,
+                         not args.no_images)
     except RuntimeError as err:
         return _err('physguide bench graph', str(err))
+
+
+def cmd_bench_soak(args) -> int:
+    from pathlib import Path as _P
+
+    from .bench_graph import SAMPLE, SAMPLE_BODY, run_soak
+    bag = _P(args.bag) if args.bag else SAMPLE
+    body = _P(args.body) if args.body else SAMPLE_BODY
+    try:
+        return run_soak(bag, body, args.minutes, args.rate, args.json)
+    except RuntimeError as err:
+        return _err('physguide bench soak', str(err))
 
 
 def _group(sub, name: str, help_text: str, description: str, metavar: str):
@@ -517,7 +530,8 @@ def build_parser() -> argparse.ArgumentParser:
                                       'physics_tracker (one process per node) at 30 Hz and faster; a probe '
                                       'measures sustained fps, latency from input to joint_states (p50, p95, '
                                       'max), late and dropped frames, and CPU per node.',
-                          epilog='JSON keys: bag, estimator (overrides), cases.{30hz,fast}: rate, offered_hz, '
+                          epilog='JSON keys: bag, video, estimator (overrides), cases.{keypoints_30hz, keypoints_fast, '
+                                 'images_30hz}: rate, offered_hz, '
                                  'frames_in, frames_out, dropped, sustained_fps, latency_ms.{p50,p95,max}, late, '
                                  'cpu_percent.<node> (100 = one core).')
     bg.add_argument('--bag', help='keypoint bag with /keypoints, /camera_info, /ground_truth/camera_pose '
@@ -526,8 +540,25 @@ def build_parser() -> argparse.ArgumentParser:
     bg.add_argument('--fast-rate', type=float, default=4.0, help='playback rate of the fast case (default 4)')
     bg.add_argument('--late-ms', type=float, default=200.0, help='latency counted as late (default 200 ms)')
     bg.add_argument('--set', nargs='+', metavar='PARAM=VALUE', help='motion_estimator parameters, e.g. guided=2')
+    bg.add_argument('--video', help='video for the image case (default: a generated one)')
+    bg.add_argument('--no-images', action='store_true', help='skip the image case')
     bg.add_argument('--json', help='also write the figures to this JSON file')
     bg.set_defaults(func=cmd_bench_graph)
+
+    bs = besub.add_parser('soak', help='bounded replay of a long input: memory growth and latency drift',
+                          description='Repeat a keypoint bag (the person leaving for a second between '
+                                      'repetitions) for --minutes of wall time at --rate x 30 Hz through the '
+                                      'graph (one process per node); print latency per minute and the memory '
+                                      'of each node process after the first minute and at the end.',
+                          epilog='JSON keys: frames_in, frames_out, dropped, rate, latency_per_minute[]: minute, '
+                                 'frames, p50_ms, p95_ms; latency_drift_ms; rss.<node>: after_1_min_mb, end_mb, '
+                                 'growth_mb.')
+    bs.add_argument('--bag', help='keypoint bag (default: the shipped sample)')
+    bs.add_argument('--body', help='body JSON for --bag (default: the sample\'s)')
+    bs.add_argument('--minutes', type=float, default=10.0, help='wall time of the replay (default 10)')
+    bs.add_argument('--rate', type=float, default=2.0, help='playback rate, x 30 Hz (default 2: 60 Hz)')
+    bs.add_argument('--json', help='also write the figures to this JSON file')
+    bs.set_defaults(func=cmd_bench_soak)
 
     dsub = _group(sub, 'data', 'motion capture data: build the data set, synthetic bags, pictures',
                   'Build the retargeted data set from BVH / ASF-AMC files, write synthetic observation bags, '
@@ -623,7 +654,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument('--plots', help='folder for per-clip plots (foot heights and contacts, joint error)')
     ev.add_argument('--rows', nargs='+', help='only rows whose name contains one of these')
     ev.add_argument('--clips', nargs='+', help='only clips whose id contains one of these')
-    ev.add_argument('--best-s', type=int, default=3, help='s for the no-gradient and T rows (default 3)')
+    ev.add_argument('--best-s', type=int, default=1, help='s for the no-gradient and T rows (default 1)')
     ev.add_argument('--seed', type=int, default=0, help='seed of cameras, detector errors and sampling (default 0)')
     ev.add_argument('--workers', type=int, default=2, help='processes (default 2)')
     ev.add_argument('--no-progress', action='store_true')

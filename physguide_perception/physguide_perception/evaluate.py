@@ -39,7 +39,7 @@ class Row:
     config: EstimatorConfig
 
 
-def ablation_rows(best_s: int = 3, base: EstimatorConfig = EstimatorConfig()) -> list[Row]:
+def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) -> list[Row]:
     """The paper's ablation rows (Tables 3 and 4), on our streaming estimator."""
     def cfg(physics, steps, guided, gradient=True):
         return replace(base, physics=physics, sampler=SamplerConfig(steps, guided, gradient))
@@ -50,6 +50,8 @@ def ablation_rows(best_s: int = 3, base: EstimatorConfig = EstimatorConfig()) ->
     rows += [Row(f'physics-guided s={s} T=5', cfg(True, 5, s)) for s in (1, 2, 3, 5)]
     rows.append(Row(f'guided s={best_s} T=5, no gradient (tracked motion only)', cfg(True, 5, best_s, False)))
     rows += [Row(f'physics-guided s={min(best_s, T)} T={T}', cfg(True, T, min(best_s, T))) for T in (3, 7, 10)]
+    rows.append(Row('encoder mean (not a sample) + tracking (post-processing)',
+                    replace(base, physics=True, sampler=SamplerConfig(0, 0, sample=False))))
     return rows
 
 

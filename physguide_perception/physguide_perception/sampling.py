@@ -41,7 +41,7 @@ class SamplerConfig:
     """Reverse diffusion settings (the ablation's knobs)."""
 
     steps: int = 5            #: T, reverse steps (0: the encoder sample alone)
-    guided: int = 3           #: s, physics-guided steps (the last s of the T)
+    guided: int = 1           #: s, physics-guided steps (the last s of the T; 1 measured best, see README)
     gradient: bool = True     #: put the reprojection gradient in the condition (False: tracked motion only)
     sample: bool = True       #: start from a sample of the encoder's Gaussians (False: their mean)
 

@@ -308,11 +308,15 @@ def train_encoder(data_dir: str | Path, out_dir: str | Path, cfg: EncoderTrainCo
     rng = np.random.default_rng(cfg.seed)
     t0 = time.time()
     train = WindowData(data_dir, ('train',), cfg.window, cfg.window_stride, cfg.max_clips)
-    val = WindowData(data_dir, ('val',), cfg.window, cfg.window * 2, cfg.max_clips)
+    try:
+        val = WindowData(data_dir, ('val',), cfg.window, cfg.window * 2, cfg.max_clips)
+        val_windows = None
+    except TrainingError:          # a data set without validation subjects: every 10th training window
+        val, val_windows = train, train.windows[::10]
     first = train.draw(rng, cfg.camera, cfg.detector)
     mean, std = normalization(first['x'])
     fk = TorchKinematics(mean, std)
-    val_t = _tensors(val.draw(np.random.default_rng(12345), cfg.camera, cfg.detector), mean, std)
+    val_t = _tensors(val.draw(np.random.default_rng(12345), cfg.camera, cfg.detector, val_windows), mean, std)
     model = Encoder(model_cfg)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
