@@ -47,7 +47,7 @@ def _graph(bag: Path, body: Path | None, rate: float, extra: dict, images: bool)
     else:
         topics = ['/keypoints', '/camera_info', '/ground_truth/camera_pose']
     return {
-        'graph': {'name': 'bench', 'stop_when_finished': ['bag_player'], 'drain_s': 3.0, 'nodes': nodes},
+        'graph': {'name': 'bench', 'stop_when_finished': ['bag_player'], 'drain_s': 10.0, 'nodes': nodes},
         'physics_tracker': {'ros__parameters': {'body': str(body or ''), 'publish_tf': False}},
         'motion_estimator': {'ros__parameters': est},
         'bag_player': {'ros__parameters': {'bag': str(bag), 'rate': float(rate), 'topics': topics,

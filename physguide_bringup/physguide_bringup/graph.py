@@ -8,6 +8,7 @@ A graph file is YAML with one ``graph`` block and, per node, the usual
       namespace: ""                # optional namespace for every node
       stop_when_finished: [bag_player]   # optional: stop the graph once these nodes finish
       drain_s: 1.0                 # seconds the others keep running after that
+      drain_max_s: 60.0            # ... or, in one process, while a node is still busy, up to this
       nodes:
         - name: bag_player         # node name (unique)
           executable: bag_player   # see physguide_bringup.registry.NODES
@@ -58,6 +59,7 @@ class GraphConfig:
     stop_when_finished: tuple[str, ...] = ()
     drain_s: float = 1.0
     source: str = '<memory>'
+    drain_max_s: float = 60.0     #: in one process, the drain waits for busy nodes up to this long
 
     def node(self, name: str) -> NodeEntry:
         for entry in self.nodes:
@@ -79,7 +81,7 @@ class GraphConfig:
         new = tuple(NodeEntry(e.name, e.executable, e.package, nodes[e.name], dict(e.remappings))
                     for e in self.nodes)
         return GraphConfig(self.name, self.namespace, new, self.stop_when_finished,
-                           self.drain_s, self.source)
+                           self.drain_s, self.source, self.drain_max_s)
 
     def params_file_dict(self, name: str) -> dict[str, Any]:
         """The ``{node: {ros__parameters: ...}}`` dict for one node (``--params-file``)."""
@@ -116,7 +118,7 @@ def parse_graph(data: Any, source: str = '<memory>') -> GraphConfig:
     g = data['graph']
     if not isinstance(g, dict):
         raise GraphConfigError(f'{source}: "graph" must be a mapping')
-    unknown = set(g) - {'name', 'namespace', 'nodes', 'stop_when_finished', 'drain_s'}
+    unknown = set(g) - {'name', 'namespace', 'nodes', 'stop_when_finished', 'drain_s', 'drain_max_s'}
     if unknown:
         raise GraphConfigError(f'{source}: unknown keys in "graph": {", ".join(sorted(unknown))}')
     nodes_raw = g.get('nodes')
@@ -177,11 +179,14 @@ def parse_graph(data: Any, source: str = '<memory>') -> GraphConfig:
     drain = g.get('drain_s', 1.0)
     if not isinstance(drain, (int, float)) or isinstance(drain, bool) or drain < 0:
         raise GraphConfigError(f'{source}: "graph.drain_s" must be a number >= 0')
+    drain_max = g.get('drain_max_s', 60.0)
+    if not isinstance(drain_max, (int, float)) or isinstance(drain_max, bool) or drain_max < drain:
+        raise GraphConfigError(f'{source}: "graph.drain_max_s" must be a number >= drain_s')
     ns = g.get('namespace') or ''
     if not isinstance(ns, str):
         raise GraphConfigError(f'{source}: "graph.namespace" must be a string')
     return GraphConfig(str(g.get('name', Path(source).stem)), ns, tuple(entries),
-                       tuple(stop), float(drain), source)
+                       tuple(stop), float(drain), source, float(drain_max))
 
 
 def load_graph(path: str | Path) -> GraphConfig:

@@ -101,7 +101,10 @@ def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
                          f'stopping in {graph.drain_s:.1f} s')
                     drain_until = time.monotonic() + graph.drain_s
                 if drain_until is not None and time.monotonic() >= drain_until:
-                    break
+                    # nodes that still work through their input (busy()) get up to drain_max_s more
+                    busy = [n.get_name() for n in nodes if getattr(n, 'busy', lambda: False)()]
+                    if not busy or time.monotonic() >= drain_until - graph.drain_s + graph.drain_max_s:
+                        break
                 if not spinner.is_alive():
                     _log('the executor stopped unexpectedly; stopping the graph')
                     code = EXIT_NODE_FAILED

@@ -50,6 +50,8 @@ def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) ->
     rows += [Row(f'physics-guided s={s} T=5', cfg(True, 5, s)) for s in (1, 2, 3, 5)]
     rows.append(Row(f'guided s={best_s} T=5, no gradient (tracked motion only)', cfg(True, 5, best_s, False)))
     rows += [Row(f'physics-guided s={min(best_s, T)} T={T}', cfg(True, T, min(best_s, T))) for T in (3, 7, 10)]
+    rows.append(Row(f'physics-guided s={best_s} T=5 + smoothing (2 frames)',
+                    replace(cfg(True, 5, best_s), smooth=2.0)))
     rows.append(Row('encoder mean (not a sample) + tracking (post-processing)',
                     replace(base, physics=True, sampler=SamplerConfig(0, 0, sample=False))))
     return rows

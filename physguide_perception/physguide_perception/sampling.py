@@ -83,6 +83,25 @@ class WindowInput:
     keypoints: np.ndarray
 
 
+def smooth_motion(qpos: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian smoothing over time (``sigma`` in frames) of world qpos: root position and hinge
+    angles per channel, the root quaternion per component (signs made continuous) and
+    normalised. Windows are short, so the kernel is renormalised at the ends. (N, nq)."""
+    q = np.array(qpos, dtype=np.float64, copy=True)
+    if sigma <= 0 or len(q) < 2:
+        return q
+    for k in range(1, len(q)):
+        if q[k, 3:7] @ q[k - 1, 3:7] < 0:
+            q[k, 3:7] *= -1
+    n = len(q)
+    t = np.arange(n)
+    w = np.exp(-0.5 * ((t[:, None] - t[None, :]) / sigma) ** 2)
+    w /= w.sum(axis=1, keepdims=True)
+    out = w @ q
+    out[:, 3:7] /= np.linalg.norm(out[:, 3:7], axis=1, keepdims=True)
+    return out
+
+
 def guided_sample(models: MotionModels, window: WindowInput, camera: Camera, codec: MotionCodec,
                   kinematics: Kinematics, cfg: SamplerConfig, rng: np.random.Generator,
                   track=None) -> np.ndarray:
@@ -130,6 +149,7 @@ class EstimatorConfig:
     lookahead: int = 4        #: newest frames left uncommitted after an estimate (future context)
     physics: bool = True      #: commit through the tracker (False: output the kinematic estimate)
     max_gap: int = 15         #: frames without a usable detection before the person counts as gone
+    smooth: float = 0.0       #: Gaussian smoothing (frames) of the final kinematic window before tracking; 0: off
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
 
     def validate(self) -> None:
@@ -255,7 +275,7 @@ class SlidingWindowEstimator:
             return res
         xd = guided_sample(self.models, WindowInput(feats, kp_norm), self.camera, self.codec, self.kinematics,
                            c.sampler, self.rng, track if c.physics else None)
-        kin = self.codec.decode(xd, self.camera)[first_open:]
+        kin = smooth_motion(self.codec.decode(xd, self.camera), c.smooth)[first_open:]
         frames = []
         if c.physics:
             res = self.tracker.simulate(kin, commit, stamps)

@@ -34,10 +34,12 @@ def test_smoke_training_lowers_the_losses_and_exports_with_parity(data, tmp_path
                                                train_encoder)
     models = tmp_path / 'models'
     enc = train_encoder(data, models, EncoderTrainConfig(epochs=4, window_stride=16), progress=False)
-    assert enc['final']['train_total'] < enc['first']['train_total']
+    # observations are re-drawn every epoch, so the training loss is noisy; the validation loss
+    # is on fixed observations
+    assert enc['final']['val_total'] < enc['first']['val_total']
     den = train_denoiser(data, models, DenoiserTrainConfig(epochs=4, cache_windows=24, workers=1),
                          progress=False)
-    assert den['final']['train_total'] < den['first']['train_total']
+    assert den['final']['val_total'] < den['first']['val_total']
     for name in ('encoder', 'denoiser'):
         assert (models / f'{name}.pt').is_file() and (models / f'{name}_loss.png').stat().st_size > 0
         rows = (models / f'{name}_log.csv').read_text().splitlines()
@@ -59,7 +61,8 @@ from physguide_perception.runtime import MotionModels
 m = MotionModels()
 rng = np.random.default_rng(0)
 mu, sigma = m.encode(rng.normal(size=(16, 56)))
-x0 = m.denoise(mu, 500, np.zeros((16, 159)))
+from physguide_perception.guidance import CONDITION_DIM
+x0 = m.denoise(mu, 500, np.zeros((16, CONDITION_DIM)))
 assert mu.shape == (16, 136) and x0.shape == (16, 136)
 assert np.isfinite(mu).all() and np.isfinite(x0).all() and (sigma > 0).all()
 print('ok', m.window)
@@ -81,18 +84,29 @@ def test_damaged_model_folder_is_a_clear_error(tmp_path):
         MotionModels(tmp_path / 'm')
 
 
-@needs_data
-def test_guidance_beats_the_encoder_sample_on_a_held_out_clip(data):
+@pytest.fixture(scope='module')
+def guided_vs_encoder(data):
     from physguide_perception.evaluate import Row, evaluate
     from physguide_perception.sampling import EstimatorConfig, SamplerConfig
     rows = [Row('encoder', EstimatorConfig(physics=False, sampler=SamplerConfig(0, 0))),
-            Row('guided', EstimatorConfig(physics=True, sampler=SamplerConfig(5, 3)))]
+            Row('guided', EstimatorConfig(physics=True, sampler=SamplerConfig(5, 1)))]
     report = evaluate(data, 'test', rows, seed=0, workers=1, progress=False)
     enc, guided = report['rows']
     assert guided['frames'] == enc['frames'] > 60
+    return enc, guided
+
+
+@needs_data
+def test_guidance_lowers_penetration_without_losing_accuracy(guided_vs_encoder):
+    enc, guided = guided_vs_encoder
     assert guided['penetration'] < enc['penetration']
-    assert guided['floating'] < enc['floating']
     assert guided['mpjpe'] <= enc['mpjpe'] + 5.0
+
+
+@needs_data
+def test_guidance_lowers_floating(guided_vs_encoder):
+    enc, guided = guided_vs_encoder
+    assert guided['floating'] < enc['floating']
 
 
 def _walking_keypoints(n, rng):
@@ -151,7 +165,7 @@ def test_eval_command_scores_any_mocap_folder(tmp_path):
     folder.mkdir()
     shutil.copy(src.path, folder / src.path.name)
     res = subprocess.run([sys.executable, '-m', 'physguide_bringup.cli', 'eval', '--mocap', str(folder),
-                          '--work', str(tmp_path / 'work'), '--rows', 'encoder sample', 'post-processing',
+                          '--work', str(tmp_path / 'work'), '--rows', 'encoder sample', 'encoder + tracking',
                           '--json', str(tmp_path / 'r.json'), '--workers', '1', '--no-progress'],
                          capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr

@@ -120,6 +120,8 @@ class MotionEstimatorNode(Node):
         d('max_gap', e.max_gap, ParameterDescriptor(description='frames without a detection before the '
                                                                 'person counts as gone', **ro))
         d('seed', 0, ParameterDescriptor(description='seed of the encoder sampling', **ro))
+        d('smooth', 2.0, ParameterDescriptor(description='Gaussian smoothing (frames) of each final kinematic '
+                                                         'window before tracking; 0: off', **ro))
         d('camera_height', 1.5, ParameterDescriptor(description='camera height above the floor (m)', **ro))
         d('camera_pitch_deg', 0.0, ParameterDescriptor(description='camera pitch, down positive (deg)', **ro))
         d('camera_roll_deg', 0.0, ParameterDescriptor(description='camera roll (deg)', **ro))
@@ -138,7 +140,7 @@ class MotionEstimatorNode(Node):
         self.models = MotionModels(gp('models') or DEFAULT_MODELS)
         self.cfg = EstimatorConfig(window=int(gp('window')), stride=int(gp('stride')),
                                    lookahead=int(gp('lookahead')), physics=bool(gp('physics')),
-                                   max_gap=int(gp('max_gap')),
+                                   max_gap=int(gp('max_gap')), smooth=float(gp('smooth')),
                                    sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient'))))
         self.cfg.validate()
         if self.cfg.sampler.guided > self.cfg.sampler.steps:
@@ -193,6 +195,11 @@ class MotionEstimatorNode(Node):
         self._queue.put(('reset', None))
         resp.success, resp.message = True, 'estimator reset queued'
         return resp
+
+    def busy(self) -> bool:
+        """Input queued, frames waiting for camera_info, or frames not yet final."""
+        return (not self._queue.empty() or bool(self._waiting)
+                or (self.estimator is not None and self.estimator.pending > 0))
 
     def destroy_node(self):
         self._stop.set()
