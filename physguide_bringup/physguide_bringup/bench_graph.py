@@ -52,7 +52,7 @@ def _graph(bag: Path, body: Path | None, rate: float, extra: dict, images: bool)
         'motion_estimator': {'ros__parameters': est},
         'bag_player': {'ros__parameters': {'bag': str(bag), 'rate': float(rate), 'topics': topics,
                                            'wait_for_subscribers': True, 'wait_for_topics': topics[:2],
-                                           'wait_timeout': 30.0, 'start_delay': 1.0}},
+                                           'wait_timeout': 30.0, 'start_delay': 3.0}},
     }
 
 
