@@ -9,7 +9,8 @@ estimator's parameters. A probe node subscribes the input (``keypoints`` or ``im
 output ``joint_states`` and records when each arrives (wall clock), matched by stamp. Reported
 per case:
 
-* ``frames_in`` / ``frames_out`` and ``dropped`` (inputs without a joint_states message);
+* ``frames_in`` / ``frames_out`` and ``dropped`` (inputs without a joint_states message: not
+  estimated in time, or reported without a pose, e.g. ``no_person``);
 * ``sustained_fps``: outputs over the time from the first input to the last output;
 * ``latency_ms`` p50 / p95 / max: from an input frame's arrival to its joint_states' arrival
   (both at the probe, so both through DDS), and ``late`` (above ``--late-ms``, default 200);
@@ -174,7 +175,8 @@ def run_case(probe: _Probe, bag: Path, body: Path | None, rate: float, late_ms: 
     cpu = {}
     if pids and t0 is not None:
         wall = max(t1 - t0, 1e-9)
-        cpu = {n: round(100.0 * (cpu1[n] - cpu0[n]) / wall, 1) for n in pids}
+        cpu = {n: round(100.0 * (cpu1[n] - cpu0[n]) / wall, 1) for n in pids
+               if np.isfinite(cpu1[n] - cpu0[n])}          # a node that has already exited is left out
     return {'rate': rate, 'offered_hz': 30.0 * rate, 'frames_in': len(ins), 'frames_out': len(outs),
             'dropped': int(sum(1 for s in ins if s not in outs)),
             'sustained_fps': round(len(outs) / max(last_out - first_in, 1e-9), 1),
@@ -313,7 +315,8 @@ def run_soak(bag: Path, body: Path, minutes: float, rate: float, json_path: str 
     if len(samples) >= 2:
         first = next((s for s in samples if s[0] - samples[0][0] >= 60.0), samples[0])
         rss = {n: {'after_1_min_mb': round(first[1][n], 1), 'end_mb': round(samples[-1][1][n], 1),
-                   'growth_mb': round(samples[-1][1][n] - first[1][n], 1)} for n in samples[-1][1]}
+                   'growth_mb': round(samples[-1][1][n] - first[1][n], 1)} for n in samples[-1][1]
+               if np.isfinite(samples[-1][1][n] - first[1][n])}   # nodes still running at the end
     result = {'frames_in': len(ins), 'frames_out': len(outs), 'dropped': sum(1 for s in ins if s not in outs),
               'rate': rate, 'latency_per_minute': minutes_rows, 'rss': rss,
               'latency_drift_ms': round(minutes_rows[-1]['p50_ms'] - minutes_rows[0]['p50_ms'], 1)
