@@ -186,6 +186,7 @@ bag_player:
 keypoint_detector:
   ros__parameters:
     image_reliable: true
+    image_qos_depth: 100          # keep every image even when the detector falls behind (busy machine)
 ''')
     res = physguide('run', '-c', str(graph), '--processes', timeout=120)
     assert res.returncode == 0, res.stderr[-3000:]

@@ -16,7 +16,7 @@ MuJoCo steps per frame, 480 Hz by default, real gravity and floor contact):
 
 Success: a frame fails when the mean distance between simulated and reference joint sites
 exceeds ``fail_error`` (m) or the pelvis drops below ``fall_height`` times its reference
-height; the character is then re-seeded from the reference (the frame is masked and the
+height; the character is then re-seeded from the reference, its lowest point on the floor (the frame is masked and the
 reset counted). A step with NaN or MuJoCo's bad-acceleration warning is reset the same way
 (reason ``unstable``); a reference frame with NaN or absurd speed is not tracked: the last
 valid reference is held and the frame is reported ``invalid_reference``. No NaN leaves here.
@@ -60,6 +60,8 @@ class TrackerConfig:
     fall_height: float = 0.5          #: ... or when the pelvis is below this share of its reference height
     max_hinge_speed: float = 40.0     #: reference hinge speed above this (rad/s) is invalid
     max_root_speed: float = 15.0      #: reference root speed above this (m/s) is invalid
+    reseed_on_floor: bool = True      #: (re-)seed with the lowest point on the floor, not only out of it: a
+                                      #: reference floating above the floor would drop the character and fail again
 
 
 @dataclass
@@ -412,7 +414,8 @@ class Tracker:
 
     def seed_state_from(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Re-seed the simulation (not the committed state) from a reference frame, lifted so
-        that nothing starts inside the floor (a penetrating start explodes the contacts)."""
+        that nothing starts inside the floor (a penetrating start explodes the contacts), and with
+        ``reseed_on_floor`` lowered onto it when the reference floats."""
         mj, d = self._mj, self.data
         mj.mj_resetData(self.model, d)
         d.qpos[:] = qpos
@@ -420,6 +423,6 @@ class Tracker:
         d.ctrl[:] = np.clip(qpos[7:], self.ctrl_lo, self.ctrl_hi)
         mj.mj_kinematics(self.model, d)
         low = self._lowest_point()
-        if low < 0.0:
+        if low < 0.0 or self.config.reseed_on_floor:
             d.qpos[2] += -low + 1e-3
         mj.mj_forward(self.model, d)
