@@ -30,7 +30,7 @@ def test_demo_runs_the_whole_graph(tmp_path):
     assert all(math.isfinite(v) for m in joints for v in m.position)
     feet = {'left_ankle', 'right_ankle', 'left_foot', 'right_foot'}
     stance = [any(c.in_contact and c.body_name in feet for c in ca.contacts) for ca in contacts]
-    assert np.mean(stance) > 0.3                           # a walk: feet touch the floor (weak: see README, Evaluation)
+    assert np.mean(stance) > 0.8                           # a walk: a foot is on the floor
     for name in ('overlay.mp4', 'humanoid.mp4', 'humanoid.png', 'contacts_and_error.png'):
         assert (tmp_path / name).stat().st_size > 10_000, name
     success = float(re.search(r'tracking success ([0-9.]+) %', res.stdout).group(1))

@@ -79,4 +79,4 @@ def test_one_joint_state_per_input_frame(synth_bag, tmp_path):
     # a walk: some foot is on the floor in most frames
     feet = {'left_ankle', 'right_ankle', 'left_foot', 'right_foot'}
     stance = [any(c.in_contact and c.body_name in feet for c in ca.contacts) for ca in contacts]
-    assert np.mean(stance) > 0.3                       # weak bound: see README, Evaluation
+    assert np.mean(stance) > 0.8                       # a walk: a foot is on the floor
