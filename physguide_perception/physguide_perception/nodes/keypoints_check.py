@@ -77,21 +77,8 @@ class KeypointsCheckNode(Node):
 
 
 def main(args=None) -> int:
-    import sys
-
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    try:
-        with rclpy.init(args=args):
-            try:
-                node = KeypointsCheckNode()
-            except Exception as err:  # noqa: BLE001 - one line, no traceback
-                print(f'keypoints_check: failed to start: {err}', file=sys.stderr, flush=True)
-                return 1
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    return 0
+    from physguide_physics.nodes.spin import spin_node
+    return spin_node(KeypointsCheckNode, 'keypoints_check', args)
 
 
 if __name__ == '__main__':

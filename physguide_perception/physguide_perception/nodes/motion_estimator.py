@@ -330,21 +330,8 @@ class MotionEstimatorNode(Node):
 
 
 def main(args=None) -> int:
-    import sys
-
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    try:
-        with rclpy.init(args=args):
-            try:
-                node = MotionEstimatorNode()
-            except Exception as err:  # noqa: BLE001 - one line, no traceback
-                print(f'motion_estimator: failed to start: {err}', file=sys.stderr, flush=True)
-                return 1
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    return 0
+    from physguide_physics.nodes.spin import spin_node
+    return spin_node(MotionEstimatorNode, 'motion_estimator', args)
 
 
 if __name__ == '__main__':

@@ -195,21 +195,8 @@ class RobotRetargeterNode(Node):
 
 
 def main(args=None) -> int:
-    import sys
-
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    try:
-        with rclpy.init(args=args):
-            try:
-                node = RobotRetargeterNode()
-            except Exception as err:  # noqa: BLE001 - one line, no traceback
-                print(f'robot_retargeter: failed to start: {err}', file=sys.stderr, flush=True)
-                return 1
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    return 0
+    from .spin import spin_node
+    return spin_node(RobotRetargeterNode, 'robot_retargeter', args)
 
 
 if __name__ == '__main__':

@@ -175,21 +175,8 @@ def _root_transform(header, q):
 
 
 def main(args=None) -> int:
-    import sys
-
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    try:
-        with rclpy.init(args=args):
-            try:
-                node = TrackerNode()
-            except Exception as err:  # noqa: BLE001 - one line, no traceback
-                print(f'physics_tracker: failed to start: {err}', file=sys.stderr, flush=True)
-                return 1
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    return 0
+    from .spin import spin_node
+    return spin_node(TrackerNode, 'physics_tracker', args)
 
 
 if __name__ == '__main__':
