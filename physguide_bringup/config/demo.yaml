@@ -50,4 +50,4 @@ bag_player:
     wait_for_subscribers: true
     wait_for_topics: [/keypoints, /camera_info]
     wait_timeout: 20.0
-    start_delay: 0.5
+    start_delay: 1.5               # the recorder discovers the outputs meanwhile

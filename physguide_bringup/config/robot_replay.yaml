@@ -57,4 +57,4 @@ bag_player:
     wait_for_subscribers: true
     wait_for_topics: [joint_states, root_pose, contacts]
     wait_timeout: 15.0
-    start_delay: 0.5
+    start_delay: 2.0                # the recorder discovers the retargeter's outputs meanwhile
