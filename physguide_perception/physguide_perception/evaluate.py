@@ -188,7 +188,8 @@ def draw_plots(results: list, rows: list[Row], out: Path) -> None:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     out.mkdir(parents=True, exist_ok=True)
-    show = [r for r in rows if r.name.startswith(('encoder sample', 'encoder + tracking', 'physics-guided s=3 T=5'))]
+    guided = [r for r in rows if r.config.physics and r.config.sampler.guided > 0 and r.config.smooth == 0]
+    show = [r for r in rows if r.name in ('encoder sample', 'encoder + tracking (post-processing)')] + guided[:1]
     for res in results:
         gt, contact = res['gt_joints'], res['contacts']
         fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)

@@ -154,7 +154,6 @@ class MotionEstimatorNode(Node):
                                       self.frame_id) if self.cfg.physics else None
         self.seed = int(gp('seed'))
         self.estimator = None
-        self._camera = None
         self._camera_info = None
         self._waiting: list = []
         self.camera_wait = float(gp('camera_wait_s'))
@@ -254,7 +253,6 @@ class MotionEstimatorNode(Node):
         except MotionError as err:
             self.get_logger().error(f'camera_info ignored: {err}', throttle_duration_sec=2.0)
             return
-        self._camera = camera
         if self.estimator is None:
             self.estimator = SlidingWindowEstimator(self.models, self.humanoid, camera, self.cfg, self.backend,
                                                     seed=self.seed)
