@@ -149,6 +149,23 @@ def _view(points: np.ndarray, center: np.ndarray, size: int, scale: float) -> np
                      size * 0.9 - (rel[..., 2] + center[2]) * scale], -1)
 
 
+def _strip_and_video(panel, n: int, frames: int, out: Path, fps: float, size: tuple, video: bool) -> list[Path]:
+    """``out``.png: ``frames`` panels stacked; ``out``.mp4: every panel (when ``video``)."""
+    import cv2
+    picks = np.linspace(0, n - 1, frames).astype(int)
+    written = [out.with_suffix('.png')]
+    cv2.imwrite(str(written[0]), np.concatenate([panel(f) for f in picks], axis=0))
+    if video:
+        path = out.with_suffix('.mp4')
+        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'mp4v'), fps, size)
+        if writer.isOpened():
+            for f in range(n):
+                writer.write(panel(f))
+            writer.release()
+            written.append(path)
+    return written
+
+
 def show_clip(clip_path: str | Path, out: str | Path, frames: int = 6, video: bool = True) -> list[Path]:
     """Image strip (mocap skeleton | humanoid), an mp4 of the clip and a foot-height plot."""
     import cv2
@@ -181,18 +198,7 @@ def show_clip(clip_path: str | Path, out: str | Path, frames: int = 6, video: bo
                     (30, 140, 60), 1, cv2.LINE_AA)
         return img
 
-    picks = np.linspace(0, n - 1, frames).astype(int)
-    strip = np.concatenate([panel(f) for f in picks], axis=0)
-    written = [out.with_suffix('.png')]
-    cv2.imwrite(str(written[0]), strip)
-    if video:
-        path = out.with_suffix('.mp4')
-        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'mp4v'), float(clip['fps']), (2 * size, size))
-        if writer.isOpened():
-            for f in range(n):
-                writer.write(panel(f))
-            writer.release()
-            written.append(path)
+    written = _strip_and_video(panel, n, frames, out, float(clip['fps']), (2 * size, size), video)
     t = np.arange(n) / float(clip['fps'])
     fig, ax = plt.subplots(figsize=(10, 3.5))
     for side, name, color in ((0, 'left', 'tab:blue'), (1, 'right', 'tab:orange')):
@@ -293,17 +299,7 @@ def show_robot(clip_path: str | Path, data_dir: str | Path, out: str | Path, rob
                     (120, 60, 40), 1, cv2.LINE_AA)
         return img
 
-    picks = np.linspace(0, n - 1, frames).astype(int)
-    written = [out.with_suffix('.png')]
-    cv2.imwrite(str(written[0]), np.concatenate([panel(f) for f in picks], axis=0))
-    if video:
-        path = out.with_suffix('.mp4')
-        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'mp4v'), float(clip['fps']), (2 * size, size))
-        if writer.isOpened():
-            for f in range(n):
-                writer.write(panel(f))
-            writer.release()
-            written.append(path)
+    written = _strip_and_video(panel, n, frames, out, float(clip['fps']), (2 * size, size), video)
     t = np.arange(n) / float(clip['fps'])
     fig, axes = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
     for side, name, colour in ((0, 'left', 'tab:blue'), (1, 'right', 'tab:orange')):
