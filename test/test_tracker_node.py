@@ -45,7 +45,7 @@ bad.qpos_names = req.qpos_names
 bad.reference_qpos = req.reference_qpos[:10]
 rejected = call(bad)
 deadline = time.monotonic() + 10
-while time.monotonic() < deadline and len(got['joint_states']) < 5:
+while time.monotonic() < deadline and min(len(v) for v in got.values()) < 5:   # all three topics
     rclpy.spin_once(node, timeout_sec=0.1)
 print(json.dumps({
     'accepted': ok.accepted, 'success': list(ok.success), 'nq': len(ok.tracked_qpos) // n,
