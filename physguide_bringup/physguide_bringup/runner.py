@@ -23,6 +23,7 @@ from .graph import GraphConfig
 from .registry import load_class, lookup
 
 EXIT_OK, EXIT_NODE_FAILED, EXIT_BAD_CONFIG = 0, 1, 2
+SETTLE_S = 0.5   #: seconds without a busy node before an in-process graph stops (delivery of the last messages)
 
 
 def _log(msg: str) -> None:
@@ -88,7 +89,7 @@ def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
             watched = [n for n in nodes if n.get_name() in graph.stop_when_finished]
             spinner = threading.Thread(target=executor.spin, name='physguide-executor', daemon=True)
             spinner.start()
-            drain_until = None
+            drain_until = quiet_since = None
             code = EXIT_OK
             while not stop.event.wait(0.05):
                 failed = [n for n in nodes if getattr(n, 'exit_code', 0)]
@@ -101,9 +102,15 @@ def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
                          f'stopping in {graph.drain_s:.1f} s')
                     drain_until = time.monotonic() + graph.drain_s
                 if drain_until is not None and time.monotonic() >= drain_until:
-                    # nodes that still work through their input (busy()) get up to drain_max_s more
-                    busy = [n.get_name() for n in nodes if getattr(n, 'busy', lambda: False)()]
-                    if not busy or time.monotonic() >= drain_until - graph.drain_s + graph.drain_max_s:
+                    # nodes that still work through their input (busy()) get up to drain_max_s more;
+                    # once none is busy, SETTLE_S more lets their last messages reach the subscribers
+                    now = time.monotonic()
+                    if any(getattr(n, 'busy', lambda: False)() for n in nodes):
+                        quiet_since = None
+                    elif quiet_since is None:
+                        quiet_since = now
+                    if ((quiet_since is not None and now - quiet_since >= min(SETTLE_S, graph.drain_s))
+                            or now >= drain_until - graph.drain_s + graph.drain_max_s):
                         break
                 if not spinner.is_alive():
                     _log('the executor stopped unexpectedly; stopping the graph')

@@ -171,6 +171,7 @@ class MotionEstimatorNode(Node):
         self._status = self.create_publisher(TrackingStatus, 'motion/status', 100)
         self.create_service(Trigger, 'reset_estimator', self._on_reset)
         self._stop = threading.Event()
+        self._flushing = threading.Event()   # set while the worker commits the tail after a pause
         self._worker = threading.Thread(target=self._run, name='motion_estimator', daemon=True)
         self._worker.start()
         self.get_logger().info(
@@ -197,7 +198,9 @@ class MotionEstimatorNode(Node):
 
     def busy(self) -> bool:
         """Input queued, frames waiting for camera_info, or frames not yet final."""
-        return (not self._queue.empty() or bool(self._waiting)
+        # unfinished_tasks counts queued items until the worker has published their outputs, so a
+        # graph that drains on busy() cannot stop between a commit and its messages
+        return (self._queue.unfinished_tasks > 0 or self._flushing.is_set() or bool(self._waiting)
                 or (self.estimator is not None and self.estimator.pending > 0))
 
     def destroy_node(self):
@@ -217,24 +220,34 @@ class MotionEstimatorNode(Node):
                                          f'no camera_info within {self.camera_wait:.1f} s')
                 if (self.estimator is not None and self.estimator.pending and self._last_input is not None
                         and time.monotonic() - self._last_input > self.flush_after):
-                    self._guarded(lambda: self._emit(self.estimator.flush()))
+                    self._flushing.set()
+                    try:
+                        self._guarded(lambda: self._emit(self.estimator.flush()))
+                    finally:
+                        self._flushing.clear()
                 continue
+            try:
+                self._handle(kind, item)
+            finally:
+                self._queue.task_done()
             if kind == 'stop':
                 return
-            if kind == 'camera':
-                self._camera_info = item
-                self._set_camera(item)
-            elif kind == 'pose':
-                self.rotation, self.position = item
-                if self._camera_info is not None:
-                    self._set_camera(self._camera_info)
-            elif kind == 'reset':
-                self._guarded(lambda: self._emit(self.estimator.flush()) if self.estimator else None)
-                if self.estimator is not None:
-                    self.estimator.reset()
-            elif kind == 'kp':
-                self._last_input = time.monotonic()
-                self._guarded(lambda: self._on_keypoints(item), item.header)
+
+    def _handle(self, kind: str, item) -> None:
+        if kind == 'camera':
+            self._camera_info = item
+            self._set_camera(item)
+        elif kind == 'pose':
+            self.rotation, self.position = item
+            if self._camera_info is not None:
+                self._set_camera(self._camera_info)
+        elif kind == 'reset':
+            self._guarded(lambda: self._emit(self.estimator.flush()) if self.estimator else None)
+            if self.estimator is not None:
+                self.estimator.reset()
+        elif kind == 'kp':
+            self._last_input = time.monotonic()
+            self._guarded(lambda: self._on_keypoints(item), item.header)
 
     def _guarded(self, fn, header=None) -> None:
         try:
