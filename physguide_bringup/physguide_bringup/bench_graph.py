@@ -9,9 +9,12 @@ estimator's parameters. A probe node subscribes the input (``keypoints`` or ``im
 output ``joint_states`` and records when each arrives (wall clock), matched by stamp. Reported
 per case:
 
-* ``frames_in`` / ``frames_out`` and ``dropped`` (inputs without a joint_states message: not
-  estimated in time, or reported without a pose, e.g. ``no_person``);
-* ``sustained_fps``: outputs over the time from the first input to the last output;
+* ``frames_in`` / ``frames_out`` (inputs with a joint_states message), ``no_pose`` (inputs the
+  estimator reported on ``motion/status`` without a pose, e.g. ``no_person`` while the person is
+  out of view) and ``dropped`` (inputs with neither: lost);
+* ``sustained_fps``: frames accounted for (a ``motion/status`` message each) that came out while
+  the input was flowing, per second of input (first to last input frame); a graph that keeps up
+  with 30 Hz input gives about 30 (the last few frames come out after the input ends);
 * ``latency_ms`` p50 / p95 / max: from an input frame's arrival to its joint_states' arrival
   (both at the probe, so both through DDS), and ``late`` (above ``--late-ms``, default 200);
 * ``cpu_percent`` per node process (user + system time over the case's wall time; 100 = one core).
@@ -114,14 +117,17 @@ class _Probe:
         rclpy.init(context=self.context)
         self.node = rclpy.create_node('physguide_bench_probe', context=self.context)
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        from physguide_msgs.msg import TrackingStatus
         self.inputs: dict[int, float] = {}
         self.outputs: dict[int, float] = {}
+        self.statuses: dict[int, float] = {}
         if images:
             self.node.create_subscription(Image, 'image', lambda m: self._got(self.inputs, m),
                                           QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT))
         else:
             self.node.create_subscription(Keypoints2D, 'keypoints', lambda m: self._got(self.inputs, m), qos)
         self.node.create_subscription(JointState, 'joint_states', lambda m: self._got(self.outputs, m), qos)
+        self.node.create_subscription(TrackingStatus, 'motion/status', lambda m: self._got(self.statuses, m), qos)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
@@ -136,7 +142,7 @@ class _Probe:
             self.executor.spin_once(timeout_sec=0.05)
 
     def reset(self):
-        self.inputs, self.outputs = {}, {}
+        self.inputs, self.outputs, self.statuses = {}, {}, {}
 
     def close(self):
         self._stop.set()
@@ -153,7 +159,7 @@ def run_case(probe: _Probe, bag: Path, body: Path | None, rate: float, late_ms: 
         cfg.write_text(yaml.safe_dump(_graph(bag, body, rate, extra, images)))
         proc = subprocess.Popen([sys.executable, '-m', 'physguide_bringup.cli', 'run', '-c', str(cfg), '--processes'],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        pids, cpu0, t0 = {}, {}, None
+        pids, cpu0, cpu1, t0, t1 = {}, {}, {}, None, None
         while proc.poll() is None:
             if not pids:
                 found = _node_pids(proc.pid)
@@ -162,24 +168,28 @@ def run_case(probe: _Probe, bag: Path, body: Path | None, rate: float, late_ms: 
                     cpu0 = {n: _cpu_seconds(p) for n, p in pids.items()}
                     t0 = time.monotonic()
             if pids and probe.inputs:
-                cpu1 = {n: _cpu_seconds(p) for n, p in pids.items()}
-                t1 = time.monotonic()
+                # the last reading of each node while it still runs (an exited node reads NaN)
+                now = {n: _cpu_seconds(p) for n, p in pids.items()}
+                if all(np.isfinite(v) for v in now.values()):
+                    cpu1, t1 = now, time.monotonic()
             time.sleep(0.1)
         err = proc.stderr.read()
         if proc.returncode != 0:
             raise RuntimeError(f'physguide run failed ({proc.returncode}): {err.strip().splitlines()[-3:]}')
-    ins, outs = probe.inputs, probe.outputs
+    ins, outs, sts = probe.inputs, probe.outputs, probe.statuses
     lat = np.array([(outs[s] - ins[s]) * 1000.0 for s in ins if s in outs])
     first_in = min(ins.values()) if ins else 0.0
-    last_out = max(outs.values()) if outs else 0.0
+    last_in = max(ins.values()) if ins else 0.0
+    during = sum(1 for s in ins if s in sts and sts[s] <= last_in)
     cpu = {}
-    if pids and t0 is not None:
+    if pids and t0 is not None and cpu1:
         wall = max(t1 - t0, 1e-9)
         cpu = {n: round(100.0 * (cpu1[n] - cpu0[n]) / wall, 1) for n in pids
                if np.isfinite(cpu1[n] - cpu0[n])}          # a node that has already exited is left out
     return {'rate': rate, 'offered_hz': 30.0 * rate, 'frames_in': len(ins), 'frames_out': len(outs),
-            'dropped': int(sum(1 for s in ins if s not in outs)),
-            'sustained_fps': round(len(outs) / max(last_out - first_in, 1e-9), 1),
+            'no_pose': int(sum(1 for s in ins if s in sts and s not in outs)),
+            'dropped': int(sum(1 for s in ins if s not in sts and s not in outs)),
+            'sustained_fps': round(during / max(last_in - first_in, 1e-9), 1),
             'latency_ms': {'p50': round(float(np.percentile(lat, 50)), 1) if lat.size else None,
                            'p95': round(float(np.percentile(lat, 95)), 1) if lat.size else None,
                            'max': round(float(lat.max()), 1) if lat.size else None},
@@ -212,7 +222,8 @@ def run_bench(bag: str | Path | None = None, body: str | Path | None = None, fas
             lat = r['latency_ms']
             print(f'{name:>15}: offered {r["offered_hz"]:.0f} Hz, {r["frames_out"]}/{r["frames_in"]} frames out, '
                   f'sustained {r["sustained_fps"]:.1f} fps, latency p50 {lat["p50"]} ms p95 {lat["p95"]} ms '
-                  f'max {lat["max"]} ms, {r["late"]} late (> {late_ms:.0f} ms), dropped {r["dropped"]}; CPU % '
+                  f'max {lat["max"]} ms, {r["late"]} late (> {late_ms:.0f} ms), {r["no_pose"]} without a pose, '
+                  f'dropped {r["dropped"]}; CPU % '
                   + ', '.join(f'{n} {v}' for n, v in sorted(r['cpu_percent'].items())), flush=True)
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
@@ -303,7 +314,7 @@ def run_soak(bag: Path, body: Path, minutes: float, rate: float, json_path: str 
             probe.close()
         if proc.returncode != 0:
             raise RuntimeError(f'physguide run failed ({proc.returncode}): {err.strip().splitlines()[-3:]}')
-    ins, outs = probe.inputs, probe.outputs
+    ins, outs, sts = probe.inputs, probe.outputs, probe.statuses
     start = min(ins.values()) if ins else 0.0
     per_min = {}
     for s, t in ins.items():
@@ -317,13 +328,16 @@ def run_soak(bag: Path, body: Path, minutes: float, rate: float, json_path: str 
         rss = {n: {'after_1_min_mb': round(first[1][n], 1), 'end_mb': round(samples[-1][1][n], 1),
                    'growth_mb': round(samples[-1][1][n] - first[1][n], 1)} for n in samples[-1][1]
                if np.isfinite(samples[-1][1][n] - first[1][n])}   # nodes still running at the end
-    result = {'frames_in': len(ins), 'frames_out': len(outs), 'dropped': sum(1 for s in ins if s not in outs),
+    result = {'frames_in': len(ins), 'frames_out': len(outs),
+              'no_pose': sum(1 for s in ins if s in sts and s not in outs),
+              'dropped': sum(1 for s in ins if s not in sts and s not in outs),
               'rate': rate, 'latency_per_minute': minutes_rows, 'rss': rss,
               'latency_drift_ms': round(minutes_rows[-1]['p50_ms'] - minutes_rows[0]['p50_ms'], 1)
               if minutes_rows else None}
     for r in minutes_rows:
         print(f'  minute {r["minute"]:>2}: {r["frames"]} frames, latency p50 {r["p50_ms"]} ms, p95 {r["p95_ms"]} ms')
-    print(f'soak: {result["frames_out"]}/{result["frames_in"]} frames out, latency drift (p50, last minute - first) '
+    print(f'soak: {result["frames_out"]}/{result["frames_in"]} frames out ({result["no_pose"]} reported without '
+          f'a pose, {result["dropped"]} dropped), latency drift (p50, last minute - first) '
           f'{result["latency_drift_ms"]} ms; memory growth after the first minute: '
           + ', '.join(f'{n} {v["growth_mb"]:+.1f} MB (end {v["end_mb"]:.0f} MB)' for n, v in sorted(rss.items())))
     if json_path:

@@ -532,7 +532,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       'max), late and dropped frames, and CPU per node.',
                           epilog='JSON keys: bag, video, estimator (overrides), cases.{keypoints_30hz, keypoints_fast, '
                                  'images_30hz}: rate, offered_hz, '
-                                 'frames_in, frames_out, dropped, sustained_fps, latency_ms.{p50,p95,max}, late, '
+                                 'frames_in, frames_out, no_pose, dropped, sustained_fps, latency_ms.{p50,p95,max}, late, '
                                  'cpu_percent.<node> (100 = one core).')
     bg.add_argument('--bag', help='keypoint bag with /keypoints, /camera_info, /ground_truth/camera_pose '
                                   '(default: the shipped sample)')
@@ -550,7 +550,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       'repetitions) for --minutes of wall time at --rate x 30 Hz through the '
                                       'graph (one process per node); print latency per minute and the memory '
                                       'of each node process after the first minute and at the end.',
-                          epilog='JSON keys: frames_in, frames_out, dropped, rate, latency_per_minute[]: minute, '
+                          epilog='JSON keys: frames_in, frames_out, no_pose, dropped, rate, latency_per_minute[]: minute, '
                                  'frames, p50_ms, p95_ms; latency_drift_ms; rss.<node>: after_1_min_mb, end_mb, '
                                  'growth_mb.')
     bs.add_argument('--bag', help='keypoint bag (default: the shipped sample)')

@@ -14,8 +14,9 @@ service of a ``physics_tracker`` node. It simulates the window's uncommitted fra
 committed state; ``commit`` frames become final.
 
 :class:`SlidingWindowEstimator` streams: frames arrive one by one; once ``lookahead +
-stride`` frames are uncommitted (and at least a window's worth has arrived, or at the end), it
-estimates the last ``window`` frames and commits all but the newest ``lookahead``. Every
+stride`` frames are uncommitted (and at least ``min_frames`` of a new track have arrived, or at
+the end), it estimates the last ``window`` frames (fewer at the start of a track) and commits all
+but the newest ``lookahead``. Every
 pushed frame comes out exactly once, as a :class:`FinalFrame` with either a pose or a reason.
 """
 
@@ -145,11 +146,12 @@ class EstimatorConfig:
     """Streaming settings."""
 
     window: int = 16          #: H, frames the networks see
-    stride: int = 4           #: new frames between estimates
-    lookahead: int = 4        #: newest frames left uncommitted after an estimate (future context)
+    stride: int = 2           #: new frames between estimates (2 and 2: see README, Performance)
+    lookahead: int = 2        #: newest frames left uncommitted after an estimate (future context)
     physics: bool = True      #: commit through the tracker (False: output the kinematic estimate)
     max_gap: int = 15         #: frames without a usable detection before the person counts as gone
     smooth: float = 0.0       #: Gaussian smoothing (frames) of the final kinematic window before tracking; 0: off
+    min_frames: int = 8       #: frames a new track needs before its first estimate (at most window)
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
 
     def validate(self) -> None:
@@ -158,6 +160,8 @@ class EstimatorConfig:
         if self.stride + self.lookahead > self.window:
             raise ValueError(f'stride + lookahead ({self.stride + self.lookahead}) must not exceed the '
                              f'window ({self.window})')
+        if not 0 <= self.min_frames <= self.window:
+            raise ValueError(f'min_frames ({self.min_frames}) must be within 0..window ({self.window})')
 
 
 @dataclass
@@ -244,7 +248,9 @@ class SlidingWindowEstimator:
         self._stamps.append(stamp)
         self._keypoints.append(kp)
         c = self.cfg
-        if self.pending >= c.lookahead + c.stride and len(self._stamps) >= c.window:
+        # the first estimate of a track need not wait for a full window: shorter windows are
+        # estimated as they are (the networks run on any length)
+        if self.pending >= c.lookahead + c.stride and len(self._stamps) >= c.min_frames:
             out += self._estimate(commit=self.pending - c.lookahead)
         return out
 

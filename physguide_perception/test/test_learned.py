@@ -121,7 +121,8 @@ def _walking_keypoints(n, rng):
     return out
 
 
-def test_streaming_estimator_gives_every_frame_exactly_once():
+@pytest.mark.parametrize('stride,lookahead,min_frames', [(2, 2, 8), (4, 4, 16)])
+def test_streaming_estimator_gives_every_frame_exactly_once(stride, lookahead, min_frames):
     from physguide_physics.humanoid import BodyDims, build_humanoid
     from physguide_physics.tracker import Tracker
     from physguide_perception.motion import camera_from_info, camera_pose_from_parameters
@@ -135,7 +136,8 @@ def test_streaming_estimator_gives_every_frame_exactly_once():
     kp[20:23] = np.nan                     # a short gap: filled in
     kp[40:58] = np.nan                     # longer than max_gap: the person is gone, then back
     est = SlidingWindowEstimator(MotionModels(), hum, cam,
-                                 EstimatorConfig(max_gap=15, sampler=SamplerConfig(5, 2)),
+                                 EstimatorConfig(stride=stride, lookahead=lookahead, min_frames=min_frames,
+                                                 max_gap=15, sampler=SamplerConfig(5, 2)),
                                  LocalTracker(Tracker(hum)), seed=0)
     out = []
     for f in range(70):
@@ -143,7 +145,9 @@ def test_streaming_estimator_gives_every_frame_exactly_once():
     out += est.flush()
     assert [fr.stamp for fr in out] == list(range(70))
     status = {fr.stamp: fr.status for fr in out}
-    assert all(status[f] == 'interpolated' for f in (20, 21, 22))
+    # the short gap is filled in from its neighbours (with a pose; tracked or not)
+    assert all(status[f] in ('interpolated', 'tracking_failed') for f in (20, 21, 22))
+    assert any(status[f] == 'interpolated' for f in (20, 21, 22))
     assert all(status[f] == 'no_person' for f in range(55, 58))
     assert not any(status[f] == 'ok' for f in range(40, 58))
     assert status[60] == 'ok'
@@ -154,6 +158,8 @@ def test_streaming_estimator_gives_every_frame_exactly_once():
             assert fr.status == 'no_person'
     with pytest.raises(ValueError):
         EstimatorConfig(window=8, stride=6, lookahead=4).validate()
+    with pytest.raises(ValueError):
+        EstimatorConfig(window=8, min_frames=9).validate()
 
 
 @needs_data

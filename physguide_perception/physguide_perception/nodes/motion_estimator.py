@@ -110,6 +110,8 @@ class MotionEstimatorNode(Node):
         d('window', e.window, ParameterDescriptor(description='frames per estimate (H)', **ro))
         d('stride', e.stride, ParameterDescriptor(description='new frames between estimates', **ro))
         d('lookahead', e.lookahead, ParameterDescriptor(description='newest frames kept uncommitted', **ro))
+        d('min_frames', e.min_frames, ParameterDescriptor(description='frames a new track needs before its first '
+                                                                  'estimate (fewer frames than the window; at most window)', **ro))
         d('steps', s.steps, ParameterDescriptor(description='reverse diffusion steps T (0: encoder sample)',
                                                 integer_range=[IntegerRange(from_value=0, to_value=50)], **ro))
         d('guided', s.guided, ParameterDescriptor(description='physics-guided steps s (the last s of T)',
@@ -141,6 +143,7 @@ class MotionEstimatorNode(Node):
         self.cfg = EstimatorConfig(window=int(gp('window')), stride=int(gp('stride')),
                                    lookahead=int(gp('lookahead')), physics=bool(gp('physics')),
                                    max_gap=int(gp('max_gap')), smooth=float(gp('smooth')),
+                                   min_frames=int(gp('min_frames')),
                                    sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient'))))
         self.cfg.validate()
         if self.cfg.sampler.guided > self.cfg.sampler.steps:
