@@ -320,8 +320,13 @@ def run_soak(bag: Path, body: Path, minutes: float, rate: float, json_path: str 
     for s, t in ins.items():
         if s in outs:
             per_min.setdefault(int((t - start) // 60), []).append((outs[s] - t) * 1000.0)
+    last_in = max(ins.values()) if ins else 0.0
     minutes_rows = [{'minute': m, 'frames': len(v), 'p50_ms': round(float(np.percentile(v, 50)), 1),
-                     'p95_ms': round(float(np.percentile(v, 95)), 1)} for m, v in sorted(per_min.items())]
+                     'p95_ms': round(float(np.percentile(v, 95)), 1),
+                     'complete': start + 60.0 * (m + 1) <= last_in} for m, v in sorted(per_min.items())]
+    # drift between the first and the last complete minute (a partial last minute holds the end of
+    # the input, whose last frames wait for the flush)
+    complete = [r for r in minutes_rows if r['complete']] or minutes_rows
     rss = {}
     if len(samples) >= 2:
         first = next((s for s in samples if s[0] - samples[0][0] >= 60.0), samples[0])
@@ -332,12 +337,13 @@ def run_soak(bag: Path, body: Path, minutes: float, rate: float, json_path: str 
               'no_pose': sum(1 for s in ins if s in sts and s not in outs),
               'dropped': sum(1 for s in ins if s not in sts and s not in outs),
               'rate': rate, 'latency_per_minute': minutes_rows, 'rss': rss,
-              'latency_drift_ms': round(minutes_rows[-1]['p50_ms'] - minutes_rows[0]['p50_ms'], 1)
-              if minutes_rows else None}
+              'latency_drift_ms': round(complete[-1]['p50_ms'] - complete[0]['p50_ms'], 1)
+              if complete else None}
     for r in minutes_rows:
-        print(f'  minute {r["minute"]:>2}: {r["frames"]} frames, latency p50 {r["p50_ms"]} ms, p95 {r["p95_ms"]} ms')
+        print(f'  minute {r["minute"]:>2}: {r["frames"]} frames, latency p50 {r["p50_ms"]} ms, p95 {r["p95_ms"]} ms'
+              + ('' if r['complete'] else ' (partial: the end of the input)'))
     print(f'soak: {result["frames_out"]}/{result["frames_in"]} frames out ({result["no_pose"]} reported without '
-          f'a pose, {result["dropped"]} dropped), latency drift (p50, last minute - first) '
+          f'a pose, {result["dropped"]} dropped), latency drift (p50, last complete minute - first) '
           f'{result["latency_drift_ms"]} ms; memory growth after the first minute: '
           + ', '.join(f'{n} {v["growth_mb"]:+.1f} MB (end {v["end_mb"]:.0f} MB)' for n, v in sorted(rss.items())))
     if json_path:

@@ -551,7 +551,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       'graph (one process per node); print latency per minute and the memory '
                                       'of each node process after the first minute and at the end.',
                           epilog='JSON keys: frames_in, frames_out, no_pose, dropped, rate, latency_per_minute[]: minute, '
-                                 'frames, p50_ms, p95_ms; latency_drift_ms; rss.<node>: after_1_min_mb, end_mb, '
+                                 'frames, p50_ms, p95_ms, complete; latency_drift_ms (first to last complete minute); rss.<node>: after_1_min_mb, end_mb, '
                                  'growth_mb.')
     bs.add_argument('--bag', help='keypoint bag (default: the shipped sample)')
     bs.add_argument('--body', help='body JSON for --bag (default: the sample\'s)')
