@@ -69,3 +69,10 @@ def test_every_subcommand_has_help():
         res = physguide(*args)
         assert res.returncode == 0, args
         assert 'usage: physguide' in res.stdout
+
+
+def test_eval_rejects_an_impossible_window():
+    res = physguide('eval', '--stride', '6', '--lookahead', '12', '--no-progress', timeout=60)
+    assert res.returncode == 1, (res.stdout, res.stderr)
+    assert 'must not exceed the window' in res.stderr
+    assert 'Traceback' not in res.stderr

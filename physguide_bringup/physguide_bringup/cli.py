@@ -319,7 +319,16 @@ def cmd_train_export(args) -> int:
 
 
 def cmd_eval(args) -> int:
+    from dataclasses import replace
+
     from physguide_perception.evaluate import ablation_rows, evaluate, format_table
+    from physguide_perception.sampling import EstimatorConfig
+    try:
+        base = replace(EstimatorConfig(), **{k: v for k, v in (('stride', args.stride), ('lookahead', args.lookahead),
+                                                                ('min_frames', args.min_frames)) if v is not None})
+        base.validate()
+    except ValueError as err:
+        return _err('physguide eval', str(err))
     data = args.data
     if args.mocap:
         from physguide_physics.dataset import build
@@ -335,7 +344,7 @@ def cmd_eval(args) -> int:
         bad = _data_or_error(data, 'physguide eval')
         if bad is not None:
             return bad
-    rows = ablation_rows(args.best_s)
+    rows = ablation_rows(args.best_s, base)
     if args.rows:
         rows = [r for r in rows if any(k in r.name for k in args.rows)]
     try:
@@ -655,6 +664,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument('--rows', nargs='+', help='only rows whose name contains one of these')
     ev.add_argument('--clips', nargs='+', help='only clips whose id contains one of these')
     ev.add_argument('--best-s', type=int, default=1, help='s for the no-gradient and T rows (default 1)')
+    ev.add_argument('--stride', type=int, help='estimator stride in every row (default: the node\'s, 2)')
+    ev.add_argument('--lookahead', type=int, help='estimator look-ahead in every row (default: the node\'s, 2)')
+    ev.add_argument('--min-frames', type=int, help='frames before the first estimate of a track (default 8)')
     ev.add_argument('--seed', type=int, default=0, help='seed of cameras, detector errors and sampling (default 0)')
     ev.add_argument('--workers', type=int, default=2, help='processes (default 2)')
     ev.add_argument('--no-progress', action='store_true')
