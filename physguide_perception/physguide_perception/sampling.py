@@ -146,7 +146,7 @@ class EstimatorConfig:
     """Streaming settings."""
 
     window: int = 16          #: H, frames the networks see
-    stride: int = 2           #: new frames between estimates (2 and 2: see README, Performance)
+    stride: int = 2           #: new frames between estimates (2 and 2: see the README, Speed)
     lookahead: int = 2        #: newest frames left uncommitted after an estimate (future context)
     physics: bool = True      #: commit through the tracker (False: output the kinematic estimate)
     max_gap: int = 15         #: frames without a usable detection before the person counts as gone
