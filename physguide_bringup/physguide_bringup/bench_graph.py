@@ -111,13 +111,12 @@ class _Probe:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import Image, JointState
 
-        from physguide_msgs.msg import Keypoints2D
+        from physguide_msgs.msg import Keypoints2D, TrackingStatus
         self._rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node('physguide_bench_probe', context=self.context)
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        from physguide_msgs.msg import TrackingStatus
         self.inputs: dict[int, float] = {}
         self.outputs: dict[int, float] = {}
         self.statuses: dict[int, float] = {}
@@ -143,6 +142,13 @@ class _Probe:
 
     def reset(self):
         self.inputs, self.outputs, self.statuses = {}, {}, {}
+
+    def accounting(self) -> dict:
+        """Input frames with joint_states, with only a status (no pose), and with neither."""
+        ins, outs, sts = self.inputs, self.outputs, self.statuses
+        return {'frames_in': len(ins), 'frames_out': len(outs),
+                'no_pose': sum(1 for s in ins if s in sts and s not in outs),
+                'dropped': sum(1 for s in ins if s not in sts and s not in outs)}
 
     def close(self):
         self._stop.set()
@@ -186,9 +192,7 @@ def run_case(probe: _Probe, bag: Path, body: Path | None, rate: float, late_ms: 
         wall = max(t1 - t0, 1e-9)
         cpu = {n: round(100.0 * (cpu1[n] - cpu0[n]) / wall, 1) for n in pids
                if np.isfinite(cpu1[n] - cpu0[n])}          # a node that has already exited is left out
-    return {'rate': rate, 'offered_hz': 30.0 * rate, 'frames_in': len(ins), 'frames_out': len(outs),
-            'no_pose': int(sum(1 for s in ins if s in sts and s not in outs)),
-            'dropped': int(sum(1 for s in ins if s not in sts and s not in outs)),
+    return {'rate': rate, 'offered_hz': 30.0 * rate, **probe.accounting(),
             'sustained_fps': round(during / max(last_in - first_in, 1e-9), 1),
             'latency_ms': {'p50': round(float(np.percentile(lat, 50)), 1) if lat.size else None,
                            'p95': round(float(np.percentile(lat, 95)), 1) if lat.size else None,
@@ -314,7 +318,7 @@ def run_soak(bag: Path, body: Path, minutes: float, rate: float, json_path: str 
             probe.close()
         if proc.returncode != 0:
             raise RuntimeError(f'physguide run failed ({proc.returncode}): {err.strip().splitlines()[-3:]}')
-    ins, outs, sts = probe.inputs, probe.outputs, probe.statuses
+    ins, outs = probe.inputs, probe.outputs
     start = min(ins.values()) if ins else 0.0
     per_min = {}
     for s, t in ins.items():
@@ -333,10 +337,7 @@ def run_soak(bag: Path, body: Path, minutes: float, rate: float, json_path: str 
         rss = {n: {'after_1_min_mb': round(first[1][n], 1), 'end_mb': round(samples[-1][1][n], 1),
                    'growth_mb': round(samples[-1][1][n] - first[1][n], 1)} for n in samples[-1][1]
                if np.isfinite(samples[-1][1][n] - first[1][n])}   # nodes still running at the end
-    result = {'frames_in': len(ins), 'frames_out': len(outs),
-              'no_pose': sum(1 for s in ins if s in sts and s not in outs),
-              'dropped': sum(1 for s in ins if s not in sts and s not in outs),
-              'rate': rate, 'latency_per_minute': minutes_rows, 'rss': rss,
+    result = {**probe.accounting(), 'rate': rate, 'latency_per_minute': minutes_rows, 'rss': rss,
               'latency_drift_ms': round(complete[-1]['p50_ms'] - complete[0]['p50_ms'], 1)
               if complete else None}
     for r in minutes_rows:
