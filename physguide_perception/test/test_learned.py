@@ -121,8 +121,9 @@ def _walking_keypoints(n, rng):
     return out
 
 
-@pytest.mark.parametrize('stride,lookahead,min_frames', [(2, 2, 8), (4, 4, 16)])
-def test_streaming_estimator_gives_every_frame_exactly_once(stride, lookahead, min_frames):
+# at 2/2 one frame of the short gap fails tracking on this seed; at 4/4 all three are tracked
+@pytest.mark.parametrize('stride,lookahead,min_frames,gap_tracked', [(2, 2, 8, False), (4, 4, 16, True)])
+def test_streaming_estimator_gives_every_frame_exactly_once(stride, lookahead, min_frames, gap_tracked):
     from physguide_physics.humanoid import BodyDims, build_humanoid
     from physguide_physics.tracker import Tracker
     from physguide_perception.motion import camera_from_info, camera_pose_from_parameters
@@ -148,6 +149,8 @@ def test_streaming_estimator_gives_every_frame_exactly_once(stride, lookahead, m
     # the short gap is filled in from its neighbours (with a pose; tracked or not)
     assert all(status[f] in ('interpolated', 'tracking_failed') for f in (20, 21, 22))
     assert any(status[f] == 'interpolated' for f in (20, 21, 22))
+    if gap_tracked:
+        assert all(status[f] == 'interpolated' for f in (20, 21, 22))
     assert all(status[f] == 'no_person' for f in range(55, 58))
     assert not any(status[f] == 'ok' for f in range(40, 58))
     assert status[60] == 'ok'
