@@ -650,7 +650,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     'denoising with s = 1, 2, 3, 5 at T = 5; guidance without the gradient '
                                     'condition; T = 3, 7, 10 at --best-s.',
                         epilog='JSON keys: split, clips, seed, estimator{window, stride, lookahead}, tracker, '
-                               'seconds, rows[]: row, frames, frames_without_pose, mpjpe (pelvis-aligned), '
+                               'seconds, rows[]: row, frames, frames_with_pose, frames_without_pose (out of view; '
+                               'left out of every metric), mpjpe (pelvis-aligned), '
                                'pa_mpjpe, root_error, e_s, sigma_s, accel_error, foot_skating, penetration, '
                                'floating (mm; e_s and skating mm/frame, accel mm/frame^2), success (0-1, NaN '
                                'without physics), fps, physics, steps, guided, gradient.')

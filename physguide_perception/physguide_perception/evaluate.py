@@ -7,13 +7,18 @@ the camera pose known (as the estimator node gets it from parameters or TF) and 
 humanoid (its built body: shape known) for kinematics and tracking. Identical tracker settings
 for every row (:class:`~physguide_physics.tracker.TrackerConfig` defaults: residual root force
 at most 0.3 m g, so the character cannot hold itself in the air).
+Identical estimator settings for every row too (the :class:`.sampling.EstimatorConfig` defaults,
+which are the node's: window, stride, look-ahead, and the smoothing of each final window across
+the committed frames), except where a row's name says otherwise.
 
 Metrics (mm unless stated; :mod:`physguide_physics.metrics`): MPJPE after pelvis alignment,
 PA-MPJPE, root position error, e_s and sigma_s, acceleration error, foot skating (feet in
 ground-truth contact), mean ground penetration, floating (lowest point above the floor in
 frames with a ground-truth contact), success rate (frames the tracker followed; rows without
-physics: n/a), and frames per second of the estimator (one process, wall time per frame).
-Per-clip values are averaged weighted by frames.
+physics: n/a), and frames per second of the estimator (one process, wall time per frame, all
+frames). Frames without a pose (the person out of the camera's view, status ``no_person``) are
+counted (``frames_without_pose``) and left out of every metric (see :func:`clip_metrics`).
+Per-clip values are averaged weighted by the frames with a pose.
 """
 
 from __future__ import annotations
@@ -50,8 +55,8 @@ def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) ->
     rows += [Row(f'physics-guided s={s} T=5', cfg(True, 5, s)) for s in (1, 2, 3, 5)]
     rows.append(Row(f'guided s={best_s} T=5, no gradient (tracked motion only)', cfg(True, 5, best_s, False)))
     rows += [Row(f'physics-guided s={min(best_s, T)} T={T}', cfg(True, T, min(best_s, T))) for T in (3, 7, 10)]
-    rows.append(Row(f'physics-guided s={best_s} T=5 + smoothing (2 frames)',
-                    replace(cfg(True, 5, best_s), smooth=2.0)))
+    rows.append(Row(f'physics-guided s={best_s} T=5, no smoothing',
+                    replace(cfg(True, 5, best_s), smooth=0.0, smooth_root=0.0)))
     rows.append(Row('encoder mean (not a sample) + tracking (post-processing)',
                     replace(base, physics=True, sampler=SamplerConfig(0, 0, sample=False))))
     return rows
@@ -97,7 +102,14 @@ def _clip_job(args):
     return {'clip': Path(clip_path).stem, 'gt_joints': gt_joints, 'contacts': clip['contacts'], 'rows': out}
 
 
-def clip_metrics(joints, gt, lowest, contact, success=None) -> dict:
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) of the maximal runs of True in ``mask``."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    edges = np.flatnonzero(m[1:] != m[:-1])
+    return list(zip(edges[::2], edges[1::2]))
+
+
+def _segment_metrics(joints, gt, lowest, contact) -> dict:
     rel = joints - joints[:, :1]
     grel = gt - gt[:, :1]
     feet_contact = np.repeat(contact, 2, axis=1)[:, [0, 2, 1, 3]]
@@ -106,8 +118,29 @@ def clip_metrics(joints, gt, lowest, contact, success=None) -> dict:
             'root_error': float(np.linalg.norm(joints[:, 0] - gt[:, 0], axis=-1).mean() * 1000.0),
             'e_s': e_s, 'sigma_s': sigma_s, 'accel_error': metrics.acceleration_error(joints, gt),
             'foot_skating': metrics.foot_skating(joints[:, FEET], feet_contact),
-            'penetration': metrics.ground_penetration(lowest), 'floating': metrics.floating(lowest, contact.any(axis=1)),
-            'success': metrics.success_rate(success) if success is not None else float('nan')}
+            'penetration': metrics.ground_penetration(lowest), 'floating': metrics.floating(lowest, contact.any(axis=1))}
+
+
+def clip_metrics(joints, gt, lowest, contact, success=None, have=None) -> dict:
+    """Metrics of one clip over the frames that have a pose (``have``; all when None).
+
+    Frames without a pose (the person out of view: nothing to estimate) are left out of every
+    metric, the success rate included; velocity and acceleration metrics are taken within runs
+    of consecutive frames with a pose (runs of at least 3 frames) and averaged weighted by the
+    runs' lengths. NaN when no run is long enough.
+    """
+    have = np.ones(len(joints), bool) if have is None else np.asarray(have, bool)
+    runs = [(a, b) for a, b in _runs(have) if b - a >= 3]
+    if runs:
+        per = [_segment_metrics(joints[a:b], gt[a:b], lowest[a:b], contact[a:b]) for a, b in runs]
+        w = np.array([b - a for a, b in runs], float)
+        out = {k: float(np.average([p[k] for p in per], weights=w)) for k in per[0]}
+    else:
+        out = {k: float('nan') for k in ('mpjpe', 'pa_mpjpe', 'root_error', 'e_s', 'sigma_s', 'accel_error',
+                                          'foot_skating', 'penetration', 'floating')}
+    out['success'] = (metrics.success_rate(np.asarray(success, bool)[have]) if success is not None and have.any()
+                      else float('nan'))
+    return out
 
 
 def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None = None, seed: int = 0,
@@ -135,25 +168,31 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
     results.sort(key=lambda r: r['clip'])
     table = []
     for row in rows:
-        per, weights, wall, missing = [], [], 0.0, 0
+        per, weights, wall, total = [], [], 0.0, 0
         for r in results:
             o = r['rows'][row.name]
             m = clip_metrics(o['joints'], r['gt_joints'], o['lowest'], r['contacts'],
-                             o['success'] if row.config.physics else None)
+                             o['success'] if row.config.physics else None, o['have'])
             per.append(m)
-            weights.append(len(o['joints']))
+            weights.append(int(o['have'].sum()))
             wall += o['wall']
-            missing += int((~o['have']).sum())
+            total += len(o['have'])
         w = np.asarray(weights, float)
-        agg = {k: float(np.average([p[k] for p in per], weights=w)) for k in per[0]}
-        agg.update({'row': row.name, 'frames': int(w.sum()), 'frames_without_pose': missing,
-                    'fps': float(w.sum() / max(wall, 1e-9)), 'physics': row.config.physics,
+        agg = {}
+        for k in per[0]:
+            vals = np.array([p[k] for p in per])
+            ok = np.isfinite(vals) & (w > 0)
+            agg[k] = float(np.average(vals[ok], weights=w[ok])) if ok.any() else float('nan')
+        agg.update({'row': row.name, 'frames': total, 'frames_with_pose': int(w.sum()),
+                    'frames_without_pose': total - int(w.sum()),
+                    'fps': float(total / max(wall, 1e-9)), 'physics': row.config.physics,
                     'steps': row.config.sampler.steps, 'guided': row.config.sampler.guided,
                     'gradient': row.config.sampler.gradient})
         table.append(agg)
     report = {'split': split, 'clips': [r['clip'] for r in results], 'seed': seed, 'rows': table,
               'estimator': {'window': rows[0].config.window, 'stride': rows[0].config.stride,
-                            'lookahead': rows[0].config.lookahead, 'min_frames': rows[0].config.min_frames},
+                            'lookahead': rows[0].config.lookahead, 'min_frames': rows[0].config.min_frames,
+                            'smooth': rows[0].config.smooth, 'smooth_root': rows[0].config.smooth_root},
               'tracker': 'TrackerConfig defaults (residual force <= 0.3 m g, torque <= 0.1 m g H)',
               'seconds': round(time.time() - t0, 1)}
     if plots:
@@ -177,7 +216,9 @@ def format_table(report: dict) -> str:
             else:
                 vals.append(f'{v:>9.1f}')
         lines.append(f'{r["row"][:52]:<52}' + ''.join(vals))
-    lines.append(f'{len(report["clips"])} clips, {report["rows"][0]["frames"]} frames; lengths in mm '
+    r0 = report['rows'][0]
+    lines.append(f'{len(report["clips"])} clips, {r0["frames"]} frames ({r0["frames_without_pose"]} without a pose in '
+                 f'the first row: out of view, left out of every metric); lengths in mm '
                  f'(e_s, skating: mm/frame; accel: mm/frame^2); MPJPE pelvis-aligned; fps per process')
     return '\n'.join(lines)
 
@@ -188,7 +229,7 @@ def draw_plots(results: list, rows: list[Row], out: Path) -> None:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     out.mkdir(parents=True, exist_ok=True)
-    guided = [r for r in rows if r.config.physics and r.config.sampler.guided > 0 and r.config.smooth == 0]
+    guided = [r for r in rows if r.config.physics and r.config.sampler.guided > 0]
     show = [r for r in rows if r.name in ('encoder sample', 'encoder + tracking (post-processing)')] + guided[:1]
     for res in results:
         gt, contact = res['gt_joints'], res['contacts']
