@@ -41,7 +41,8 @@ motion_estimator:
     physics: true           # false: kinematic output only (motion/kinematic), no tracking
     max_gap: 15             # frames without a detection before the person counts as gone
     seed: 0
-    smooth: 2.0             # Gaussian smoothing (frames) of the final window before tracking; 0: off
+    smooth: 2.0             # Gaussian smoothing (frames) of the final window's joint angles before tracking; 0: off
+    smooth_root: 8.0        # the same for the root position (the camera's depth jitters most)
     camera_height: 1.5      # camera pose in the world (z up, floor at z = 0) ...
     camera_pitch_deg: 0.0   # ... down positive
     camera_roll_deg: 0.0

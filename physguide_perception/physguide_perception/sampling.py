@@ -84,22 +84,30 @@ class WindowInput:
     keypoints: np.ndarray
 
 
-def smooth_motion(qpos: np.ndarray, sigma: float) -> np.ndarray:
-    """Gaussian smoothing over time (``sigma`` in frames) of world qpos: root position and hinge
-    angles per channel, the root quaternion per component (signs made continuous) and
-    normalised. Windows are short, so the kernel is renormalised at the ends. (N, nq)."""
+def _gaussian_weights(n: int, sigma: float) -> np.ndarray:
+    t = np.arange(n)
+    w = np.exp(-0.5 * ((t[:, None] - t[None, :]) / sigma) ** 2)
+    return w / w.sum(axis=1, keepdims=True)
+
+
+def smooth_motion(qpos: np.ndarray, sigma: float, root_sigma: float | None = None) -> np.ndarray:
+    """Gaussian smoothing over time (``sigma`` in frames) of world qpos: hinge angles per
+    channel, the root quaternion per component (signs made continuous) and normalised, the root
+    position with ``root_sigma`` (default ``sigma``). Windows are short, so the kernel is
+    renormalised at the ends. (N, nq)."""
     q = np.array(qpos, dtype=np.float64, copy=True)
-    if sigma <= 0 or len(q) < 2:
+    root_sigma = sigma if root_sigma is None else root_sigma
+    if len(q) < 2:
         return q
     for k in range(1, len(q)):
         if q[k, 3:7] @ q[k - 1, 3:7] < 0:
             q[k, 3:7] *= -1
-    n = len(q)
-    t = np.arange(n)
-    w = np.exp(-0.5 * ((t[:, None] - t[None, :]) / sigma) ** 2)
-    w /= w.sum(axis=1, keepdims=True)
-    out = w @ q
-    out[:, 3:7] /= np.linalg.norm(out[:, 3:7], axis=1, keepdims=True)
+    out = q.copy()
+    if sigma > 0:
+        out[:, 3:] = _gaussian_weights(len(q), sigma) @ q[:, 3:]
+        out[:, 3:7] /= np.linalg.norm(out[:, 3:7], axis=1, keepdims=True)
+    if root_sigma > 0:
+        out[:, :3] = _gaussian_weights(len(q), root_sigma) @ q[:, :3]
     return out
 
 
@@ -150,7 +158,11 @@ class EstimatorConfig:
     lookahead: int = 2        #: newest frames left uncommitted after an estimate (future context)
     physics: bool = True      #: commit through the tracker (False: output the kinematic estimate)
     max_gap: int = 15         #: frames without a usable detection before the person counts as gone
-    smooth: float = 0.0       #: Gaussian smoothing (frames) of the final kinematic window before tracking; 0: off
+    smooth: float = 2.0       #: Gaussian smoothing (frames) of the final kinematic window before tracking; 0: off
+    smooth_root: float | None = 8.0  #: the same for the root position (None: ``smooth``); the depth
+                              #: of a single camera jitters most, and the tracker cannot follow a jittering root
+    history: bool = True      #: smooth across the window's committed frames (their kinematic poses), not
+                              #: only within the new estimate, so that consecutive estimates join
     min_frames: int = 8       #: frames a new track needs before its first estimate (at most window)
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
 
@@ -197,6 +209,7 @@ class SlidingWindowEstimator:
         self._stamps: list = []
         self._keypoints: list = []
         self._committed_qpos: list = []     # outputs of committed frames still in the window
+        self._committed_kin: list = []      # their kinematic poses
         self._n_committed = 0               # frames of the buffer that are final
         self._gap = 0
 
@@ -281,7 +294,10 @@ class SlidingWindowEstimator:
             return res
         xd = guided_sample(self.models, WindowInput(feats, kp_norm), self.camera, self.codec, self.kinematics,
                            c.sampler, self.rng, track if c.physics else None)
-        kin = smooth_motion(self.codec.decode(xd, self.camera), c.smooth)[first_open:]
+        kin = self.codec.decode(xd, self.camera)
+        if c.history and first_open:
+            kin[:first_open] = self._committed_kin[len(self._committed_kin) - first_open:]
+        kin = smooth_motion(kin, c.smooth, c.smooth_root)[first_open:]
         frames = []
         if c.physics:
             res = self.tracker.simulate(kin, commit, stamps)
@@ -299,6 +315,7 @@ class SlidingWindowEstimator:
                 status = 'interpolated'
             out.append(FinalFrame(self._stamps[i], q, qk, ok, status, contacts))
             self._committed_qpos.append(q)
+            self._committed_kin.append(qk)
         self._n_committed += commit
         # keep only what the next window can see
         keep = c.window
@@ -308,4 +325,5 @@ class SlidingWindowEstimator:
             del self._stamps[:drop], self._keypoints[:drop]
             self._n_committed -= drop
         self._committed_qpos = self._committed_qpos[-keep:]
+        self._committed_kin = self._committed_kin[-keep:]
         return out

@@ -190,3 +190,28 @@ def test_eval_command_without_data_is_a_clear_error(tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 1
     assert 'physguide data build' in res.stderr and 'Traceback' not in res.stderr
+
+
+def test_consecutive_estimates_join_when_smoothed_across_committed_frames():
+    from physguide_physics.humanoid import BodyDims, build_humanoid
+    from physguide_perception.motion import camera_from_info, camera_pose_from_parameters
+    from physguide_perception.runtime import MotionModels
+    from physguide_perception.sampling import EstimatorConfig, SamplerConfig, SlidingWindowEstimator
+    hum = build_humanoid(BodyDims.standard(1.75))
+    rot, pos = camera_pose_from_parameters(1.2, 5.0)
+    cam = camera_from_info({'k': [500, 0, 320, 0, 500, 240, 0, 0, 1], 'width': 640, 'height': 480}, rot, pos)
+    kp = _walking_keypoints(60, np.random.default_rng(3))
+    models = MotionModels()
+
+    def root_jerk(history):
+        cfg = EstimatorConfig(physics=False, smooth=2.0, smooth_root=8.0, history=history,
+                              sampler=SamplerConfig(5, 0))
+        est = SlidingWindowEstimator(models, hum, cam, cfg, seed=0)
+        out = []
+        for f in range(60):
+            out += est.push(f, kp[f])
+        out += est.flush()
+        root = np.array([fr.kinematic[:3] for fr in out])
+        return np.linalg.norm(np.diff(root, 2, axis=0), axis=1).mean()
+    # each estimate is smoothed on its own, it jumps where the next one takes over
+    assert root_jerk(True) < 0.7 * root_jerk(False)

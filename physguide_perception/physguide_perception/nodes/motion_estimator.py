@@ -122,8 +122,11 @@ class MotionEstimatorNode(Node):
         d('max_gap', e.max_gap, ParameterDescriptor(description='frames without a detection before the '
                                                                 'person counts as gone', **ro))
         d('seed', 0, ParameterDescriptor(description='seed of the encoder sampling', **ro))
-        d('smooth', 2.0, ParameterDescriptor(description='Gaussian smoothing (frames) of each final kinematic '
-                                                         'window before tracking; 0: off', **ro))
+        d('smooth', e.smooth, ParameterDescriptor(description='Gaussian smoothing (frames) of the joint angles and '
+                                                              'orientation of each final kinematic window, across '
+                                                              'the frames already committed, before tracking; 0: off', **ro))
+        d('smooth_root', float(e.smooth_root), ParameterDescriptor(description='the same for the root position '
+                                                                             '(frames); 0: off', **ro))
         d('camera_height', 1.5, ParameterDescriptor(description='camera height above the floor (m)', **ro))
         d('camera_pitch_deg', 0.0, ParameterDescriptor(description='camera pitch, down positive (deg)', **ro))
         d('camera_roll_deg', 0.0, ParameterDescriptor(description='camera roll (deg)', **ro))
@@ -143,6 +146,7 @@ class MotionEstimatorNode(Node):
         self.cfg = EstimatorConfig(window=int(gp('window')), stride=int(gp('stride')),
                                    lookahead=int(gp('lookahead')), physics=bool(gp('physics')),
                                    max_gap=int(gp('max_gap')), smooth=float(gp('smooth')),
+                                   smooth_root=float(gp('smooth_root')),
                                    min_frames=int(gp('min_frames')),
                                    sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient'))))
         self.cfg.validate()
