@@ -76,3 +76,10 @@ def test_eval_rejects_an_impossible_window():
     assert res.returncode == 1, (res.stdout, res.stderr)
     assert 'must not exceed the window' in res.stderr
     assert 'Traceback' not in res.stderr
+
+
+def test_eval_rejects_an_impossible_keypoint_threshold():
+    res = physguide('eval', '--min-keypoints', '18', '--no-progress', timeout=60)
+    assert res.returncode == 1, (res.stdout, res.stderr)
+    assert 'min_keypoints (18) must be within 1..17' in res.stderr
+    assert 'Traceback' not in res.stderr

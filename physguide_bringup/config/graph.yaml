@@ -40,6 +40,7 @@ motion_estimator:
     gradient: true          # reprojection gradient in the denoiser's condition
     physics: true           # false: kinematic output only (motion/kinematic), no tracking
     max_gap: 15             # frames without a detection before the person counts as gone
+    min_keypoints: 8        # keypoints a detection needs to count (fewer: treated as missing)
     seed: 0
     smooth: 2.0             # Gaussian smoothing (frames) of the final window's joint angles before tracking; 0: off
     smooth_root: 8.0        # the same for the root position (the camera's depth jitters most)

@@ -296,8 +296,8 @@ def cmd_train_denoiser(args) -> int:
     except TrainingError as err:
         return _err('physguide train denoiser', str(err))
     f = s['final']
-    print(f'denoiser: {s["cache_windows"]} tracked windows ({100 * s["cache_success_rate"]:.1f} % of frames '
-          f'tracked, {s["cache_seconds"]:.0f} s), {cfg.epochs} epochs, {s["seconds"]:.0f} s in all; loss '
+    print(f'denoiser: {s["cache_windows"]} rolled-out windows after epoch {s["rollout_epoch"]} '
+          f'({100 * s["cache_success_rate"]:.1f} % of frames tracked, {s["cache_seconds"]:.0f} s), {cfg.epochs} epochs, {s["seconds"]:.0f} s in all; loss '
           f'{s["first"]["train_total"]:.3f} -> {f["train_total"]:.3f}; validation joint error '
           f'{f["val_mpjpe_mm"]:.1f} mm. Wrote {args.out}/denoiser.pt, denoiser.json, denoiser_log.csv, '
           f'denoiser_loss.png')
@@ -325,7 +325,10 @@ def cmd_eval(args) -> int:
     from physguide_perception.sampling import EstimatorConfig
     try:
         base = replace(EstimatorConfig(), **{k: v for k, v in (('stride', args.stride), ('lookahead', args.lookahead),
-                                                                ('min_frames', args.min_frames)) if v is not None})
+                                                                ('min_frames', args.min_frames),
+                                                                ('min_keypoints', args.min_keypoints),
+                                                                ('smooth', args.smooth),
+                                                                ('smooth_root', args.smooth_root)) if v is not None})
         base.validate()
     except ValueError as err:
         return _err('physguide eval', str(err))
@@ -619,9 +622,12 @@ def build_parser() -> argparse.ArgumentParser:
                                      'reprojection, KL. Writes encoder.pt, encoder.json (configs, normalization, '
                                      'summary), encoder_log.csv and encoder_loss.png to --out.')
     td = tsub.add_parser('denoiser', help='train the denoiser (needs the encoder in --out)',
-                         description='Tracks a cache of noised windows with the MuJoCo tracker once, then trains '
-                                     'F(x_t, t, c_t) on guided (tracked) and unguided samples. Writes '
-                                     'denoiser.pt, denoiser.json, denoiser_log.csv and denoiser_loss.png to --out.')
+                         description='Trains F(x_t, t, c_t): first on unguided samples (observations re-drawn '
+                                     'every epoch, x_t noised toward the encoder\'s Gaussians); after a third of '
+                                     'the epochs the model rolls the reverse chain out on a cache of windows up to '
+                                     'the guided step, the MuJoCo tracker follows those x_t once, and later epochs '
+                                     'mix these guided samples with unguided ones. Writes denoiser.pt, '
+                                     'denoiser.json, denoiser_log.csv and denoiser_loss.png to --out.')
     for t, epochs, seed in ((te, 40, 0), (td, 60, 1)):
         t.add_argument('--data', default='build/data', help='built data set (default build/data)')
         t.add_argument('--out', default='build/models', help='checkpoint folder (default build/models)')
@@ -630,7 +636,8 @@ def build_parser() -> argparse.ArgumentParser:
         t.add_argument('--max-clips', type=int, default=0, help='use at most this many clips (0: all; smoke runs)')
         t.add_argument('--no-progress', action='store_true', help='no progress bars')
     te.add_argument('--window-stride', type=int, default=8, help='a training window every this many frames (default 8)')
-    td.add_argument('--cache-windows', type=int, default=6000, help='tracked windows in the cache (default 6000)')
+    td.add_argument('--cache-windows', type=int, default=6000, help='rolled-out and tracked windows in the cache (default 6000; at most the '
+                                                        'training windows)')
     td.add_argument('--workers', type=int, default=2, help='processes tracking the cache (default 2)')
     te.set_defaults(func=cmd_train_encoder)
     td.set_defaults(func=cmd_train_denoiser)
@@ -668,6 +675,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument('--stride', type=int, help='estimator stride in every row (default: the node\'s, 2)')
     ev.add_argument('--lookahead', type=int, help='estimator look-ahead in every row (default: the node\'s, 2)')
     ev.add_argument('--min-frames', type=int, help='frames before the first estimate of a track (default 8)')
+    ev.add_argument('--min-keypoints', type=int, help='keypoints a detection needs to count (default 8)')
+    ev.add_argument('--smooth', type=float, help='smoothing of joint angles, frames (default 2)')
+    ev.add_argument('--smooth-root', type=float, help='smoothing of the root position, frames (default 8)')
     ev.add_argument('--seed', type=int, default=0, help='seed of cameras, detector errors and sampling (default 0)')
     ev.add_argument('--workers', type=int, default=2, help='processes (default 2)')
     ev.add_argument('--no-progress', action='store_true')

@@ -192,7 +192,8 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
     report = {'split': split, 'clips': [r['clip'] for r in results], 'seed': seed, 'rows': table,
               'estimator': {'window': rows[0].config.window, 'stride': rows[0].config.stride,
                             'lookahead': rows[0].config.lookahead, 'min_frames': rows[0].config.min_frames,
-                            'smooth': rows[0].config.smooth, 'smooth_root': rows[0].config.smooth_root},
+                            'smooth': rows[0].config.smooth, 'smooth_root': rows[0].config.smooth_root,
+                            'min_keypoints': rows[0].config.min_keypoints},
               'tracker': 'TrackerConfig defaults (residual force <= 0.3 m g, torque <= 0.1 m g H)',
               'seconds': round(time.time() - t0, 1)}
     if plots:

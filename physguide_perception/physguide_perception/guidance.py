@@ -1,5 +1,12 @@
-"""The denoiser's condition c_t (ROS-free, numpy): observation features, the reprojection-error
+"""The denoiser's condition c_t (ROS-free, numpy): observation features, the encoder's mean (the
+centre of the Gaussians the forward process noises toward, Eq. 10), the reprojection-error
 gradient of the tracked joints (the paper's Eq. 12) and the tracking success mask.
+
+Layout per frame: [features (:data:`~.features.FEATURE_DIM`), encoder mean (normalized motion,
+:data:`~.motion.MOTION_DIM`), gradient (:data:`GRAD_DIM`), success (1)]. The paper's c_t has the
+image features in place of ours and no encoder mean; without it a denoiser must re-estimate
+from the observations what the encoder already knows, and at few steps it did so worse than the
+encoder (measured, see the README's Evaluation).
 
 Eq. 12 per frame h and COCO keypoint k with detection p (normalized image coordinates) and
 weight w (its confidence, 0 where missing): for the tracked keypoint J = (X, Y, Z) in the camera
@@ -17,11 +24,13 @@ from __future__ import annotations
 import numpy as np
 
 from .features import FEATURE_DIM
+from .motion import MOTION_DIM
 
 GRAD_SCALE = 10.0
 GRAD_CLIP = 5.0
 GRAD_DIM = 51
-CONDITION_DIM = FEATURE_DIM + GRAD_DIM + 1
+PRIOR = slice(FEATURE_DIM, FEATURE_DIM + MOTION_DIM)     #: where the encoder mean sits in c_t
+CONDITION_DIM = FEATURE_DIM + MOTION_DIM + GRAD_DIM + 1
 
 
 def reprojection_gradient(coco_cam: np.ndarray, keypoints_norm: np.ndarray) -> np.ndarray:
@@ -38,9 +47,10 @@ def reprojection_gradient(coco_cam: np.ndarray, keypoints_norm: np.ndarray) -> n
     return np.clip(g, -GRAD_CLIP, GRAD_CLIP).reshape(len(j), GRAD_DIM)
 
 
-def condition(features: np.ndarray, gradient: np.ndarray | None = None,
+def condition(features: np.ndarray, prior: np.ndarray, gradient: np.ndarray | None = None,
               success: np.ndarray | None = None) -> np.ndarray:
-    """(H, 56) features [+ (H, 51) gradient, (H,) success] -> (H, CONDITION_DIM) c_t.
+    """(H, 56) features, (H, 136) encoder mean (normalized) [+ (H, 51) gradient, (H,) success]
+    -> (H, CONDITION_DIM) c_t.
 
     Without ``success`` (a step without physics) gradient and mask are zero; the gradient of
     frames that were not tracked successfully is zeroed.
@@ -48,9 +58,11 @@ def condition(features: np.ndarray, gradient: np.ndarray | None = None,
     feats = np.asarray(features, dtype=np.float64)
     out = np.zeros((len(feats), CONDITION_DIM))
     out[:, :FEATURE_DIM] = feats
+    out[:, PRIOR] = prior
+    g0 = PRIOR.stop
     if success is not None:
         ok = np.asarray(success, dtype=bool)
         if gradient is not None:
-            out[:, FEATURE_DIM:FEATURE_DIM + GRAD_DIM] = np.where(ok[:, None], gradient, 0.0)
+            out[:, g0:g0 + GRAD_DIM] = np.where(ok[:, None], gradient, 0.0)
         out[:, -1] = ok
     return out

@@ -5,8 +5,9 @@
   deviation of a Gaussian over the normalized motion x (:mod:`.motion`). The body-scale
   channel of the mean is averaged over the window (one body per window).
 * :class:`Denoiser` F(x_t, t, c_t) (Sec. 3.3): predicts x_0 from a (tracked) noisy motion,
-  the timestep and the condition c_t = [observation features (through a linear layer),
-  reprojection-gradient vectors of the tracked joints (Eq. 12), tracking success mask]. A
+  the timestep and the condition c_t = [observation features (through a linear layer), the
+  encoder's mean, reprojection-gradient vectors of the tracked joints (Eq. 12), tracking
+  success mask] (:mod:`.guidance`). A
   stack of dilated temporal convolutions with the timestep embedding added; the output is a
   correction added to x_t.
 
@@ -46,6 +47,7 @@ class DenoiserConfig:
     motion_dim: int = MOTION_DIM     #: size of x
     feature_dim: int = FEATURE_DIM   #: observation features in the condition
     feature_embed: int = 64          #: linear embedding of the features (the paper's image-feature layer)
+    prior_dim: int = MOTION_DIM      #: the encoder's mean in the condition
     grad_dim: int = GRAD_DIM         #: reprojection-gradient vector per frame
     width: int = 192                 #: channels of the temporal convolutions
     kernel: int = 3                  #: temporal kernel size
@@ -99,7 +101,7 @@ class Denoiser(nn.Module):
         self.config = config
         c = config
         self.feat = nn.Linear(c.feature_dim, c.feature_embed)
-        self.inp = nn.Linear(c.motion_dim + c.feature_embed + c.grad_dim + 1, c.width)
+        self.inp = nn.Linear(c.motion_dim + c.feature_embed + c.prior_dim + c.grad_dim + 1, c.width)
         self.time = nn.Sequential(nn.Linear(c.time_embed, c.width), nn.SiLU(), nn.Linear(c.width, c.width))
         self.blocks = nn.ModuleList(_Block(c.width, c.kernel, d) for d in c.dilations)
         self.out = nn.Sequential(nn.SiLU(), nn.Linear(c.width, c.motion_dim))

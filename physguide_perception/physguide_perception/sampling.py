@@ -4,9 +4,9 @@
 Gaussians N(mu, sigma) (Sec. 3.2); T reverse steps follow (:class:`.diffusion.MotionScheduler`,
 DDIM from the predicted x_0). In the last ``guided`` of them the tracker follows the current
 motion x_t, and the denoiser gets the tracked motion as its input together with the
-condition c_t (features, reprojection gradient of the tracked joints, success mask; see
+condition c_t (features, encoder mean, reprojection gradient of the tracked joints, success mask; see
 :mod:`.guidance`); the reverse step then starts from the tracked motion (Eq. 11). In the
-other steps the condition carries zeros. ``steps = 0`` returns the encoder sample itself.
+other steps the gradient and the mask are zeros. ``steps = 0`` returns the encoder sample itself.
 
 The tracker is a callback (:class:`TrackerBackend`): the in-process
 :class:`~physguide_physics.tracker.Tracker` (:class:`LocalTracker`) or the ``track_motion``
@@ -128,7 +128,7 @@ def guided_sample(models: MotionModels, window: WindowInput, camera: Camera, cod
     sched = MotionScheduler(models.scheduler_config)
     sched.set_timesteps(cfg.steps)
     ts = sched.timesteps
-    plain = condition(window.features)
+    plain = condition(window.features, mu)
     for i, t in enumerate(ts):
         if i >= len(ts) - cfg.guided:
             xd = models.denormalize(x)
@@ -140,7 +140,7 @@ def guided_sample(models: MotionModels, window: WindowInput, camera: Camera, cod
                 grad = reprojection_gradient(camera.to_camera(coco), window.keypoints)
             else:
                 grad = np.zeros((len(x), GRAD_DIM))
-            cond = condition(window.features, grad, out.success)
+            cond = condition(window.features, mu, grad, out.success)
         else:
             x_in, cond = x, plain
         x0 = models.denoise(x_in, int(t), cond)
@@ -164,6 +164,8 @@ class EstimatorConfig:
     history: bool = True      #: smooth across the window's committed frames (their kinematic poses), not
                               #: only within the new estimate, so that consecutive estimates join
     min_frames: int = 8       #: frames a new track needs before its first estimate (at most window)
+    min_keypoints: int = 8    #: keypoints (of 17) a detection needs to count; fewer (a person mostly out of
+                              #: view) is filled in like a missing detection, and the track ends after max_gap
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
 
     def validate(self) -> None:
@@ -172,6 +174,8 @@ class EstimatorConfig:
         if self.stride + self.lookahead > self.window:
             raise ValueError(f'stride + lookahead ({self.stride + self.lookahead}) must not exceed the '
                              f'window ({self.window})')
+        if not 1 <= self.min_keypoints <= 17:
+            raise ValueError(f'min_keypoints ({self.min_keypoints}) must be within 1..17')
         if not 0 <= self.min_frames <= self.window:
             raise ValueError(f'min_frames ({self.min_frames}) must be within 0..window ({self.window})')
 
@@ -237,7 +241,8 @@ class SlidingWindowEstimator:
     def push(self, stamp, keypoints: np.ndarray) -> list[FinalFrame]:
         """Add a frame ((17, 3) pixels and confidence; NaN or all-zero confidence: no detection)."""
         kp = np.asarray(keypoints, dtype=np.float64).reshape(17, 3)
-        feats, _ = observation_features(kp[None], self.camera, self.body_scale)
+        feats, _ = observation_features(kp[None], self.camera, self.body_scale,
+                                        min_keypoints=self.cfg.min_keypoints)
         usable = bool(feats[0, VALID] > 0)
         out: list[FinalFrame] = []
         if not usable:
@@ -280,11 +285,18 @@ class SlidingWindowEstimator:
         n = len(self._stamps)
         start = max(0, n - c.window)
         kp = np.stack(self._keypoints[start:])
-        feats, kp_norm = observation_features(kp, self.camera, self.body_scale)
+        feats, kp_norm = observation_features(kp, self.camera, self.body_scale, min_keypoints=c.min_keypoints)
         first_open = self._n_committed - start          # window index of the first pending frame
         history = np.array(self._committed_qpos[len(self._committed_qpos) - first_open:]) if first_open else None
 
         stamps = self._stamps[self._n_committed:]
+
+        def joined(qpos):
+            """The window's decoded motion with its committed frames' kinematic poses, smoothed."""
+            q = np.array(qpos, dtype=np.float64, copy=True)
+            if c.history and first_open:
+                q[:first_open] = self._committed_kin[len(self._committed_kin) - first_open:]
+            return smooth_motion(q, c.smooth, c.smooth_root)
 
         def track(qpos):
             res = self.tracker.simulate(qpos[first_open:], 0, stamps)
@@ -294,10 +306,7 @@ class SlidingWindowEstimator:
             return res
         xd = guided_sample(self.models, WindowInput(feats, kp_norm), self.camera, self.codec, self.kinematics,
                            c.sampler, self.rng, track if c.physics else None)
-        kin = self.codec.decode(xd, self.camera)
-        if c.history and first_open:
-            kin[:first_open] = self._committed_kin[len(self._committed_kin) - first_open:]
-        kin = smooth_motion(kin, c.smooth, c.smooth_root)[first_open:]
+        kin = joined(self.codec.decode(xd, self.camera))[first_open:]
         frames = []
         if c.physics:
             res = self.tracker.simulate(kin, commit, stamps)

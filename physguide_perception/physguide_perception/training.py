@@ -17,17 +17,21 @@ joint velocities (the estimate jitters without them).
 
 Denoiser (Eq. 13, 14): x_0 loss plus the same joint, root, velocity and reprojection losses on
 the prediction.
-The tracker in the loop is expensive, so it runs once, before training, over a cache of windows
-(``cache_windows``): for each, the frozen encoder's Gaussians on fresh observations, a random
-timestep t, x_t noised toward those Gaussians (Eq. 10), the real tracker following x_t (the
-subject's humanoid, 480 Hz), and the condition from the tracked motion (:mod:`.guidance`).
+Unguided samples: every epoch, ``plain_windows`` windows with observations re-drawn, the frozen
+encoder's Gaussians on them, x_t noised toward those Gaussians (Eq. 10) at a uniform timestep.
+Guided samples are made as inference makes them (a guided step's input is the tracked motion of
+the reverse chain at that step, not noised ground truth): after the first ``rollout_after`` of the
+epochs, the model as trained so far rolls the reverse chain out on a cache of windows
+(``cache_windows``) from samples of the encoder's Gaussians up to the first guided step, the real
+tracker (the subject's humanoid, 480 Hz) follows that x_t once, and the condition is taken from
+the tracked motion (:mod:`.guidance`). The tracker in the loop is expensive, hence the cache.
 
 Bodies: joint angles are relative to each subject's built humanoid (its rest posture is the
 subject's average one, see :mod:`physguide_physics.dataset`), so forward kinematics in the losses
 uses the window's own body; the body scale channel is learned from the shape loss.
-Training batches mix these guided samples (the gradient zeroed in a share ``drop_gradient`` of
-them, so the model also knows guidance by the tracked motion alone) with unguided samples
-noised afresh from the cache's Gaussians (condition without physics: zeros).
+Training epochs after the rollout mix these guided samples (the gradient zeroed in a share
+``drop_gradient`` of them, so the model also knows guidance by the tracked motion alone) with
+as many unguided ones (condition without physics: zeros).
 
 Outputs in ``out``: ``<name>.pt`` (state dict and config), ``<name>.json`` (configs,
 normalization, training summary), ``<name>_log.csv`` (per epoch), ``<name>_loss.png``.
@@ -39,7 +43,7 @@ import csv
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -50,8 +54,8 @@ from physguide_physics.synth import CameraSampler, DetectorErrorModel, observe
 from physguide_physics.tracker import Tracker, TrackerConfig
 
 from .diffusion import MotionScheduler, SchedulerConfig
-from .features import observation_features
-from .guidance import condition, reprojection_gradient
+from .features import FEATURE_DIM, observation_features
+from .guidance import CONDITION_DIM, GRAD_DIM, PRIOR, condition, reprojection_gradient
 from .models import Denoiser, DenoiserConfig, Encoder, EncoderConfig
 from .motion import LOCAL_ROT, REFERENCE_HEIGHT, ROOT_ROT, SCALE, Kinematics, MotionCodec, body_tree
 
@@ -91,12 +95,16 @@ class DenoiserTrainConfig:
 
     window: int = 16
     window_stride: int = 4
-    cache_windows: int = 6000        #: windows tracked once for the guided samples
+    cache_windows: int = 6000        #: windows rolled out and tracked once for the guided samples
+    plain_windows: int = 2048        #: unguided windows per epoch, observations re-drawn every epoch
+                                     #: (and as many guided ones from the cache, once it exists)
+    rollout_after: float = 0.33      #: share of the epochs trained unguided before the rollout
+    rollout_steps: int = 5           #: T of the rolled-out schedule (the estimator's default)
+    rollout_guided: tuple = (1, 1, 1, 2, 3)  #: s drawn from these per window (1 is the default)
     epochs: int = 60
     batch: int = 64
     lr: float = 1e-3
     weight_decay: float = 1e-5
-    guided_fraction: float = 0.6     #: share of each batch that are tracked (guided) samples
     drop_gradient: float = 0.2       #: share of guided samples whose gradient is zeroed
     w_joint: float = 400.0
     w_root: float = 100.0
@@ -417,50 +425,135 @@ def _track_window(args):
     return res.qpos, res.success, coco
 
 
-def build_tracked_cache(encoder: Encoder, summary: dict, data: WindowData, cfg: DenoiserTrainConfig,
-                        progress: bool = True) -> dict:
-    """Guided training samples: encoder Gaussians, x_t, tracked x_t and its condition."""
+def encode_windows(encoder: Encoder, summary: dict, drawn: dict) -> dict:
+    """Training tensors of drawn windows with the frozen encoder's Gaussians (mu, sigma) over
+    normalized x."""
+    mean, std = np.asarray(summary['mean']), np.asarray(summary['std'])
+    with torch.no_grad():
+        mu, log_std = encoder(torch.tensor(drawn['features'], dtype=torch.float32))
+    out = _tensors(drawn, mean, std)
+    out['mu'], out['sigma'] = mu, log_std.exp()
+    return out
+
+
+def _plain(batch: dict) -> dict:
+    """Unguided samples of encoded windows: the condition carries the features, the encoder mean
+    and zeros."""
+    b, h = batch['x'].shape[:2]
+    cond = torch.zeros(b, h, CONDITION_DIM)
+    cond[..., :FEATURE_DIM] = batch['features']
+    cond[..., PRIOR] = batch['mu']
+    return {**batch, 'condition': cond, 'guided': torch.zeros(b, dtype=torch.bool),
+            'given': torch.zeros(b, dtype=torch.bool), 'x_in': torch.zeros_like(batch['x']), 't': torch.zeros(b)}
+
+
+def _chain(model: Denoiser, x: torch.Tensor, cond: torch.Tensor, sched: MotionScheduler, ts: list,
+           stop: np.ndarray) -> list:
+    """Deterministic reverse steps (as at inference) from x_T; window b stops before step
+    ``stop[b]``. Returns x at every step index (entry i: the input of step i; rows of windows
+    that stopped earlier hold their last state)."""
+    states = [x.clone()]
+    with torch.no_grad():
+        for i, t in enumerate(ts[:-1]):
+            go = torch.as_tensor(stop > i)
+            if go.any():
+                x = x.clone()
+                x0 = model(x[go], torch.full((int(go.sum()),), float(t)), cond[go])
+                x[go] = sched.step(x0, t, x[go]).prev_sample
+            states.append(x.clone())
+    return states
+
+
+def chain_samples(model: Denoiser, batch: dict, cfg: DenoiserTrainConfig, gen: torch.Generator) -> dict:
+    """Unguided samples on the model's own reverse chain: from x_T a sample of the encoder's
+    Gaussians, the deterministic steps of the T = ``rollout_steps`` schedule with ``model`` as it is,
+    and per window the state at one random step i >= 1 as input at t_i (target x_0). Trained on
+    forward-noised inputs alone, the model met states its own earlier steps make only at
+    inference, and every later step made the estimate worse."""
+    sched = MotionScheduler(cfg.scheduler)
+    sched.set_timesteps(cfg.rollout_steps)
+    ts = [int(t) for t in sched.timesteps]
+    b = len(batch['x'])
+    x = batch['mu'] + batch['sigma'] * torch.randn(batch['mu'].shape, generator=gen)
+    if len(ts) < 2:
+        return {**batch, 'given': torch.ones(b, dtype=torch.bool), 'x_in': x, 't': torch.full((b,), float(ts[0]))}
+    pick = torch.randint(1, len(ts), (b,), generator=gen)
+    was = model.training
+    model.eval()
+    states = _chain(model, x, batch['condition'], sched, ts, pick.numpy())
+    model.train(was)
+    stack = torch.stack(states)                                  # (T, B, H, D)
+    x_in = stack[pick, torch.arange(b)]
+    t = torch.tensor([float(ts[i]) for i in pick])
+    return {**batch, 'given': torch.ones(b, dtype=torch.bool), 'x_in': x_in, 't': t}
+
+
+def rollout_cache(model: Denoiser, encoder: Encoder, summary: dict, data: WindowData, cfg: DenoiserTrainConfig,
+                  rng: np.random.Generator, progress: bool = True) -> dict:
+    """Guided training samples as inference makes them: for each window, fresh observations,
+    x_T a sample of the encoder's Gaussians, the unguided reverse steps of a T = ``rollout_steps``
+    schedule with ``model`` (deterministic DDIM, as at inference) up to the first of s guided
+    steps (s drawn from ``rollout_guided``), then the real tracker following that x_t, and the
+    condition of the tracked motion. The sample is (tracked x_t, t, condition) -> x_0."""
     from multiprocessing import get_context
     from tqdm import tqdm
-    rng = np.random.default_rng(cfg.seed)
     mean, std = np.asarray(summary['mean']), np.asarray(summary['std'])
     picks = rng.choice(len(data.windows), size=min(cfg.cache_windows, len(data.windows)), replace=False)
     drawn = data.draw(rng, cfg.camera, cfg.detector, [data.windows[i] for i in picks])
-    with torch.no_grad():
-        mu, log_std = encoder(torch.tensor(drawn['features'], dtype=torch.float32))
-    mu, sig = mu.numpy().astype(np.float64), np.exp(log_std.numpy().astype(np.float64))
-    sched = MotionScheduler(cfg.scheduler)
+    enc = encode_windows(encoder, summary, drawn)
     n = len(picks)
-    t = rng.integers(0, cfg.scheduler.num_train_timesteps, n)
-    x0 = (drawn['x'] - mean) / std
-    eps = mu + sig * rng.standard_normal(mu.shape)
-    xt = np.stack([sched.add_noise(x0[i], eps[i], int(t[i])) for i in range(n)])
+    sched = MotionScheduler(cfg.scheduler)
+    sched.set_timesteps(cfg.rollout_steps)
+    ts = [int(t) for t in sched.timesteps]
+    s_of = rng.choice(np.asarray(cfg.rollout_guided), size=n)
+    first_guided = len(ts) - s_of                      # index of the first guided step
+    gen = torch.Generator().manual_seed(int(rng.integers(1 << 31)))
+    x = enc['mu'] + enc['sigma'] * torch.randn(enc['mu'].shape, generator=gen)
+    model.eval()
+    x = _chain(model, x, _plain(enc)['condition'], sched, ts, first_guided)[-1]
+    xt = x.numpy().astype(np.float64)
+    t_guided = np.array([ts[k] for k in first_guided])
     codec = data.codec
     jobs = [(codec.decode(xt[i] * std + mean, drawn['camera'][i]), drawn['body'][i], cfg.tracker)
             for i in range(n)]
     tracked = np.empty_like(xt)
-    grads = np.zeros(xt.shape[:2] + (51,))
+    grads = np.zeros(xt.shape[:2] + (GRAD_DIM,))
     success = np.zeros(xt.shape[:2], dtype=bool)
-    ctx = get_context('fork')
-    with ctx.Pool(max(1, cfg.workers)) as pool:
+    with get_context('fork').Pool(max(1, cfg.workers)) as pool:
         it = pool.imap(_track_window, jobs, chunksize=8)
-        for i, (q, ok, coco) in enumerate(tqdm(it, total=n, desc='track cache', unit='window',
+        for i, (q, ok, coco) in enumerate(tqdm(it, total=n, desc='track rollouts', unit='window',
                                                disable=not progress)):
             cam = drawn['camera'][i]
             scale = float(np.mean(xt[i, :, SCALE] * std[SCALE] + mean[SCALE]))
             tracked[i] = (codec.encode(q, cam, scale=scale) - mean) / std
             grads[i] = reprojection_gradient(cam.to_camera(coco), drawn['keypoints'][i])
             success[i] = ok
-    conds = np.stack([condition(drawn['features'][i], grads[i], success[i]) for i in range(n)])
-    return {'features': drawn['features'], 'keypoints': drawn['keypoints'], 'joints': drawn['joints'],
-            'offsets': drawn['offsets'],
-            'x': drawn['x'], 'mu': mu, 'sigma': sig, 't': t, 'tracked': tracked, 'condition': conds,
-            'success': success}
+    f = torch.float32
+    mu = enc['mu'].numpy()
+    conds = np.stack([condition(drawn['features'][i], mu[i], grads[i], success[i]) for i in range(n)])
+    return {**enc, 'x_in': torch.tensor(tracked, dtype=f), 'condition': torch.tensor(conds, dtype=f),
+            't': torch.tensor(t_guided, dtype=f), 'guided': torch.ones(n, dtype=torch.bool),
+            'given': torch.ones(n, dtype=torch.bool),
+            'success': torch.tensor(success)}
+
+
+def _cat(parts: list[dict]) -> dict:
+    keys = [k for k in parts[0] if k != 'success']
+    return {k: torch.cat([p[k] for p in parts]) for k in keys}
+
+
+def _take(d: dict, idx) -> dict:
+    return {k: v[idx] for k, v in d.items() if k != 'success'}
 
 
 def train_denoiser(data_dir: str | Path, out_dir: str | Path, cfg: DenoiserTrainConfig = DenoiserTrainConfig(),
                    model_cfg: DenoiserConfig = DenoiserConfig(), progress: bool = True) -> dict:
-    """Train the denoiser with the trained encoder in ``out_dir``; returns the summary."""
+    """Train the denoiser with the trained encoder in ``out_dir``; returns the summary.
+
+    Epochs before ``rollout_after`` of them are unguided only; then the guided samples are rolled
+    out with the model as it is (:func:`rollout_cache`, the tracker in the loop) and every later
+    epoch mixes them with fresh unguided samples. The checkpoint kept is the best on validation
+    after the rollout (on all epochs when there is none)."""
     from tqdm import tqdm
     out = Path(out_dir)
     encoder, enc_summary = load_encoder(out / 'encoder.pt')
@@ -468,53 +561,74 @@ def train_denoiser(data_dir: str | Path, out_dir: str | Path, cfg: DenoiserTrain
     rng = np.random.default_rng(cfg.seed + 1)
     t0 = time.time()
     data = WindowData(data_dir, ('train',), cfg.window, cfg.window_stride, cfg.max_clips)
-    cache = build_tracked_cache(encoder, enc_summary, data, cfg, progress)
-    cache_s = time.time() - t0
+    n_val = max(1, len(data.windows) // 10)
+    order = rng.permutation(len(data.windows))
+    val_windows = [data.windows[i] for i in order[:n_val]]
+    train_data = _subset(data, [data.windows[i] for i in order[n_val:]])
+    val_plain = _plain(encode_windows(encoder, enc_summary,
+                                      data.draw(np.random.default_rng(999), cfg.camera, cfg.detector, val_windows)))
     mean, std = np.asarray(enc_summary['mean']), np.asarray(enc_summary['std'])
     fk = TorchKinematics(mean, std)
-    f = torch.float32
-    T = {k: torch.tensor(v, dtype=f) for k, v in cache.items() if k not in ('x', 't', 'success')}
-    T['x'] = torch.tensor((cache['x'] - mean) / std, dtype=f)
-    T['t'] = torch.tensor(cache['t'], dtype=f)
     sched = MotionScheduler(cfg.scheduler)
-    alphas = torch.tensor(sched.alphas_cumprod, dtype=f)
-    n_val = max(1, len(T['x']) // 10)
-    val_idx, train_idx = torch.arange(n_val), torch.arange(n_val, len(T['x']))
+    alphas = torch.tensor(sched.alphas_cumprod, dtype=torch.float32)
     model = Denoiser(model_cfg)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     lr_sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
     gen = torch.Generator().manual_seed(cfg.seed)
+    rollout_epoch = max(1, round(cfg.rollout_after * cfg.epochs)) if cfg.epochs > 1 else cfg.epochs
+    # the guided cache is rolled out again half way through the rest, with the model as it is then
+    rollout_epochs = sorted({rollout_epoch, (rollout_epoch + cfg.epochs) // 2}) if rollout_epoch < cfg.epochs else []
+    cache = val_cache = None
+    cache_s = 0.0
     log, best = [], (math.inf, None)
     bar = tqdm(range(cfg.epochs), desc='train denoiser', unit='epoch', disable=not progress)
     for epoch in bar:
+        if epoch in rollout_epochs:
+            tc = time.time()
+            cache = rollout_cache(model, encoder, enc_summary, train_data, cfg, rng, progress)
+            val_cache = rollout_cache(model, encoder, enc_summary,
+                                      _subset(data, val_windows), replace(cfg, cache_windows=n_val),
+                                      np.random.default_rng(998), False)
+            cache_s += time.time() - tc
+            best = (math.inf, None)
+        k = min(cfg.plain_windows, len(train_data.windows))
+        fresh = [train_data.windows[i] for i in rng.choice(len(train_data.windows), size=k, replace=False)]
+        parts = [_plain(encode_windows(encoder, enc_summary, data.draw(rng, cfg.camera, cfg.detector, fresh)))]
+        if cache is not None:
+            parts.append(chain_samples(model, parts[0], cfg, gen))
+            parts.append(_take(cache, torch.randperm(len(cache['x']), generator=gen)[:k]))
+        T = _cat(parts)
         model.train()
-        perm = train_idx[torch.randperm(len(train_idx), generator=gen)]
+        perm = torch.randperm(len(T['x']), generator=gen)
         sums, count = {}, 0
         for b in range(0, len(perm), cfg.batch):
             idx = perm[b:b + cfg.batch]
-            losses = denoiser_losses(model, T, idx, alphas, fk, cfg, gen)
+            losses = denoiser_losses(model, _take(T, idx), alphas, fk, cfg, gen)
             opt.zero_grad()
             losses['total'].backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
             opt.step()
-            for k, v in losses.items():
-                sums[k] = sums.get(k, 0.0) + float(v.detach()) * len(idx)
+            for key, v in losses.items():
+                sums[key] = sums.get(key, 0.0) + float(v.detach()) * len(idx)
             count += len(idx)
         lr_sched.step()
-        row = {'epoch': epoch + 1, **{f'train_{k}': v / count for k, v in sums.items()}}
+        row = {'epoch': epoch + 1, **{f'train_{key}': v / count for key, v in sums.items()}}
         model.eval()
         with torch.no_grad():
-            vg = torch.Generator().manual_seed(999)
-            vl = denoiser_losses(model, T, val_idx, alphas, fk, cfg, vg)
-        row.update({f'val_{k}': float(v) for k, v in vl.items()})
+            val = [val_plain] if val_cache is None else [val_plain, chain_samples(model, val_plain, cfg, torch.Generator().manual_seed(997)), val_cache]
+            vl = denoiser_losses(model, _cat(val),
+                                 alphas, fk, cfg, torch.Generator().manual_seed(999))
+        row.update({f'val_{key}': float(v) for key, v in vl.items()})
         row['seconds'] = round(time.time() - t0, 1)
         log.append(row)
         bar.set_postfix(loss=f'{row["train_total"]:.3f}', val=f'{row["val_total"]:.3f}')
         if row['val_total'] < best[0]:
-            best = (row['val_total'], {k: v.clone() for k, v in model.state_dict().items()})
+            best = (row['val_total'], {key: v.clone() for key, v in model.state_dict().items()})
     model.load_state_dict(best[1])
-    summary = {'model': _jsonable(model_cfg), 'train': _jsonable(cfg), 'cache_windows': int(len(T['x'])),
-               'cache_success_rate': float(cache['success'].mean()), 'cache_seconds': round(cache_s, 1),
+    summary = {'model': _jsonable(model_cfg), 'train': _jsonable(cfg),
+               'cache_windows': int(len(cache['x'])) if cache is not None else 0,
+               'cache_success_rate': float(cache['success'].float().mean()) if cache is not None else float('nan'),
+               'cache_seconds': round(cache_s, 1), 'rollout_epoch': rollout_epoch, 'rollout_epochs': rollout_epochs,
                'train_clips': len(data.clips), 'seconds': round(time.time() - t0, 1),
                'best_val_total': best[0], 'first': log[0], 'final': log[-1]}
     torch.save({'state_dict': model.state_dict(), 'config': _jsonable(model_cfg)}, out / 'denoiser.pt')
@@ -525,29 +639,33 @@ def train_denoiser(data_dir: str | Path, out_dir: str | Path, cfg: DenoiserTrain
     return summary
 
 
-def denoiser_losses(model: Denoiser, T: dict, idx, alphas, fk, cfg: DenoiserTrainConfig, gen) -> dict:
-    b = len(idx)
-    x0 = T['x'][idx]
-    guided = torch.rand(b, generator=gen) < cfg.guided_fraction
-    # unguided: fresh timestep and fresh noise from the cached Gaussians
+def _subset(data: WindowData, windows: list) -> WindowData:
+    sub = WindowData.__new__(WindowData)
+    sub.__dict__.update(data.__dict__)
+    sub.windows = list(windows)
+    return sub
+
+
+def denoiser_losses(model: Denoiser, batch: dict, alphas, fk, cfg: DenoiserTrainConfig, gen) -> dict:
+    """x_0 and kinematic losses on a batch of unguided samples (noised afresh toward their
+    Gaussians at a uniform timestep, or, ``given``, a state of the model's own reverse chain at
+    its timestep) and guided ones (tracked x_t at its timestep; the gradient zeroed in a share
+    ``drop_gradient`` of them)."""
+    x0 = batch['x']
+    b = len(x0)
+    guided, given = batch['guided'], batch['given']
     t_new = torch.randint(0, len(alphas), (b,), generator=gen).float()
-    eps = T['mu'][idx] + T['sigma'][idx] * torch.randn(x0.shape, generator=gen)
+    eps = batch['mu'] + batch['sigma'] * torch.randn(x0.shape, generator=gen)
     a = alphas[t_new.long()][:, None, None]
     x_plain = a.sqrt() * x0 + (1 - a).sqrt() * eps
-    cond_plain = T['condition'][idx].clone()
-    cond_plain[..., -52:] = 0.0
-    cond_guided = T['condition'][idx].clone()
-    drop = (torch.rand(b, generator=gen) < cfg.drop_gradient)[:, None, None]
-    cond_guided[..., -52:-1] = torch.where(drop, torch.zeros_like(cond_guided[..., -52:-1]),
-                                           cond_guided[..., -52:-1])
-    g = guided[:, None, None]
-    x_in = torch.where(g, T['tracked'][idx], x_plain)
-    cond = torch.where(g, cond_guided, cond_plain)
-    t = torch.where(guided, T['t'][idx], t_new)
+    cond = batch['condition'].clone()
+    drop = (guided & (torch.rand(b, generator=gen) < cfg.drop_gradient))[:, None, None]
+    cond[..., -52:-1] = torch.where(drop, torch.zeros_like(cond[..., -52:-1]), cond[..., -52:-1])
+    x_in = torch.where(given[:, None, None], batch['x_in'], x_plain)
+    t = torch.where(given, batch['t'], t_new)
     pred = model(x_in, t, cond)
     per = ((pred - x0) ** 2).mean(dim=(1, 2))
     l_x0 = per.mean()
-    batch = {'joints': T['joints'][idx], 'keypoints': T['keypoints'][idx], 'offsets': T['offsets'][idx]}
     kin = kinematic_losses(pred, batch, fk, cfg)
     total = l_x0 + kin['joint'] + kin['root'] + kin['vel'] + kin['reproj']
     ng = guided.sum().clamp_min(1)

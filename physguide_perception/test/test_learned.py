@@ -215,3 +215,28 @@ def test_consecutive_estimates_join_when_smoothed_across_committed_frames():
         return np.linalg.norm(np.diff(root, 2, axis=0), axis=1).mean()
     # each estimate is smoothed on its own, it jumps where the next one takes over
     assert root_jerk(True) < 0.7 * root_jerk(False)
+
+
+@pytest.mark.parametrize('min_keypoints,status', [(8, 'interpolated'), (4, 'ok')])
+def test_a_detection_with_too_few_keypoints_is_filled_in(min_keypoints, status):
+    from physguide_physics.humanoid import BodyDims, build_humanoid
+    from physguide_perception.motion import camera_from_info, camera_pose_from_parameters
+    from physguide_perception.runtime import MotionModels
+    from physguide_perception.sampling import EstimatorConfig, SamplerConfig, SlidingWindowEstimator
+    hum = build_humanoid(BodyDims.standard(1.75))
+    rot, pos = camera_pose_from_parameters(1.2, 5.0)
+    cam = camera_from_info({'k': [500, 0, 320, 0, 500, 240, 0, 0, 1], 'width': 640, 'height': 480}, rot, pos)
+    kp = _walking_keypoints(40, np.random.default_rng(4))
+    kp[20:23, 5:] = np.nan                 # 5 of 17 keypoints left: the person mostly out of view
+    est = SlidingWindowEstimator(MotionModels(), hum, cam,
+                                 EstimatorConfig(physics=False, min_keypoints=min_keypoints, sampler=SamplerConfig(5, 0)),
+                                 seed=0)
+    out = []
+    for f in range(40):
+        out += est.push(f, kp[f])
+    out += est.flush()
+    assert [fr.stamp for fr in out] == list(range(40))
+    assert [fr.status for fr in out[20:23]] == [status] * 3
+    assert all(fr.status == 'ok' for fr in out[:20] + out[23:])
+    with pytest.raises(ValueError):
+        EstimatorConfig(min_keypoints=0).validate()

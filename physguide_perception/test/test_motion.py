@@ -7,7 +7,7 @@ from physguide_physics.humanoid import BodyDims, build_humanoid
 from physguide_physics.rotations import sixd_to_matrix
 from physguide_physics.synth import CameraSampler, look_at, Camera
 from physguide_perception.features import FEATURE_DIM, VALID, observation_features
-from physguide_perception.guidance import CONDITION_DIM, condition, reprojection_gradient
+from physguide_perception.guidance import CONDITION_DIM, PRIOR, condition, reprojection_gradient
 from physguide_perception.motion import (MOTION_DIM, Kinematics, MotionCodec, MotionError, body_tree,
                                          camera_from_info, camera_pose_from_parameters)
 
@@ -162,9 +162,11 @@ def test_reprojection_gradient_matches_finite_differences():
 
 def test_condition_zeroes_gradient_without_physics_and_on_failures():
     feats = np.ones((4, FEATURE_DIM))
+    prior = np.full((4, PRIOR.stop - PRIOR.start), 2.0)
     grad = np.ones((4, 51))
-    c = condition(feats)
-    assert c.shape == (4, CONDITION_DIM) and not c[:, FEATURE_DIM:].any()
-    c = condition(feats, grad, np.array([True, False, True, False]))
-    assert c[0, FEATURE_DIM:-1].all() and not c[1, FEATURE_DIM:].any()
+    c = condition(feats, prior)
+    assert c.shape == (4, CONDITION_DIM) and not c[:, PRIOR.stop:].any()
+    assert (c[:, :FEATURE_DIM] == 1).all() and (c[:, PRIOR] == 2).all()
+    c = condition(feats, prior, grad, np.array([True, False, True, False]))
+    assert c[0, PRIOR.stop:].all() and not c[1, PRIOR.stop:].any()
     assert list(c[:, -1]) == [1, 0, 1, 0]

@@ -44,6 +44,7 @@ from physguide_msgs.srv import TrackMotion
 from physguide_physics.rotations import quat_to_matrix
 
 from ..conversions import keypoints_msg_to_arrays
+from ..features import usable
 from ..keypoints import CheckConfig, check_frame
 from ..motion import MotionError, camera_from_info, camera_pose_from_parameters
 from ..runtime import DEFAULT_MODELS, MotionModels
@@ -112,6 +113,11 @@ class MotionEstimatorNode(Node):
         d('lookahead', e.lookahead, ParameterDescriptor(description='newest frames kept uncommitted', **ro))
         d('min_frames', e.min_frames, ParameterDescriptor(description='frames a new track needs before its first '
                                                                   'estimate (fewer frames than the window; at most window)', **ro))
+        d('min_keypoints', e.min_keypoints,
+          ParameterDescriptor(description='keypoints (of 17, above the confidence floor) a detection needs to '
+                                          'count; fewer is treated as a missing detection (filled in, status '
+                                          'interpolated; the track ends after max_gap such frames)',
+                              integer_range=[IntegerRange(from_value=1, to_value=17)], **ro))
         d('steps', s.steps, ParameterDescriptor(description='reverse diffusion steps T (0: encoder sample)',
                                                 integer_range=[IntegerRange(from_value=0, to_value=50)], **ro))
         d('guided', s.guided, ParameterDescriptor(description='physics-guided steps s (the last s of T)',
@@ -147,7 +153,7 @@ class MotionEstimatorNode(Node):
                                    lookahead=int(gp('lookahead')), physics=bool(gp('physics')),
                                    max_gap=int(gp('max_gap')), smooth=float(gp('smooth')),
                                    smooth_root=float(gp('smooth_root')),
-                                   min_frames=int(gp('min_frames')),
+                                   min_frames=int(gp('min_frames')), min_keypoints=int(gp('min_keypoints')),
                                    sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient'))))
         self.cfg.validate()
         if self.cfg.sampler.guided > self.cfg.sampler.steps:
@@ -304,6 +310,10 @@ class MotionEstimatorNode(Node):
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if verdict.ok:
             kp = verdict.keypoints
+            n_ok = int(usable(np.asarray(kp, dtype=np.float64)[None], min_keypoints=1).sum())
+            if n_ok < self.cfg.min_keypoints:
+                self._input_notes[stamp] = (f'too_few_keypoints: {n_ok} of 17 (min_keypoints '
+                                            f'{self.cfg.min_keypoints}), treated as no detection')
         else:
             # no usable detection: the frame keeps its place in time and is filled in from its
             # neighbours; its status says why
