@@ -86,10 +86,15 @@ def test_damaged_model_folder_is_a_clear_error(tmp_path):
 
 @pytest.fixture(scope='module')
 def guided_vs_encoder(data):
+    from dataclasses import replace
+
     from physguide_perception.evaluate import Row, evaluate
     from physguide_perception.sampling import EstimatorConfig, SamplerConfig
-    rows = [Row('encoder', EstimatorConfig(physics=False, sampler=SamplerConfig(0, 0))),
-            Row('guided', EstimatorConfig(physics=True, sampler=SamplerConfig(5, 1)))]
+    # guidance against the encoder sample, both without the estimator's smoothing (the paper's
+    # comparison; the smoothing is a later stage with tests of its own)
+    raw = EstimatorConfig(smooth=0.0, smooth_root=0.0)
+    rows = [Row('encoder', replace(raw, physics=False, sampler=SamplerConfig(0, 0))),
+            Row('guided', replace(raw, physics=True, sampler=SamplerConfig(5, 1)))]
     report = evaluate(data, 'test', rows, seed=0, workers=1, progress=False)
     enc, guided = report['rows']
     assert guided['frames'] == enc['frames'] > 60
