@@ -144,8 +144,11 @@ class _Probe:
         self.inputs, self.outputs, self.statuses = {}, {}, {}
 
     def accounting(self) -> dict:
-        """Input frames with joint_states, with only a status (no pose), and with neither."""
-        ins, outs, sts = self.inputs, self.outputs, self.statuses
+        """Input frames with joint_states, with only a status (no pose), and with neither. An input
+        counts when the probe saw it or any output stamped with it (a probe subscription can miss
+        a message the graph got, the first ones before discovery settles above all)."""
+        outs, sts = self.outputs, self.statuses
+        ins = set(self.inputs) | set(outs) | set(sts)
         return {'frames_in': len(ins), 'frames_out': len(outs),
                 'no_pose': sum(1 for s in ins if s in sts and s not in outs),
                 'dropped': sum(1 for s in ins if s not in sts and s not in outs)}
