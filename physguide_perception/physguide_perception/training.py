@@ -31,7 +31,10 @@ subject's average one, see :mod:`physguide_physics.dataset`), so forward kinemat
 uses the window's own body; the body scale channel is learned from the shape loss.
 Training epochs after the rollout mix these guided samples (the gradient zeroed in a share
 ``drop_gradient`` of them, so the model also knows guidance by the tracked motion alone) with
-as many unguided ones (condition without physics: zeros).
+as many unguided ones (condition without physics: zeros), and as many states of the model's own
+unguided reverse chain, re-rolled every epoch (:func:`chain_samples`). The guided cache is rolled
+out twice, after the first third of the epochs and half way through the rest. The condition
+always carries the encoder's mean (:mod:`.guidance`).
 
 Outputs in ``out``: ``<name>.pt`` (state dict and config), ``<name>.json`` (configs,
 normalization, training summary), ``<name>_log.csv`` (per epoch), ``<name>_loss.png``.
