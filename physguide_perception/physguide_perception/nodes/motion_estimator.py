@@ -44,7 +44,7 @@ from physguide_msgs.srv import TrackMotion
 from physguide_physics.rotations import quat_to_matrix
 
 from ..conversions import keypoints_msg_to_arrays
-from ..features import usable
+from ..features import MIN_CONFIDENCE
 from ..keypoints import CheckConfig, check_frame
 from ..motion import MotionError, camera_from_info, camera_pose_from_parameters
 from ..runtime import DEFAULT_MODELS, MotionModels
@@ -290,8 +290,9 @@ class MotionEstimatorNode(Node):
 
     def _on_keypoints(self, msg: Keypoints2D) -> None:
         x, y, c, size, stamp = keypoints_msg_to_arrays(msg)
-        verdict = check_frame(msg.layout, x, y, c, size, stamp, self._last_stamp, CheckConfig(min_keypoints=1,
-                                                                                             min_confidence=0.05))
+        # the estimator's own thresholds: a frame it would not use is reported as such here
+        verdict = check_frame(msg.layout, x, y, c, size, stamp, self._last_stamp,
+                              CheckConfig(min_keypoints=self.cfg.min_keypoints, min_confidence=MIN_CONFIDENCE))
         if verdict.reason in ('duplicate_stamp', 'out_of_order'):
             self._publish_status(msg.header, False, verdict.reason, verdict.message)
             return
@@ -310,10 +311,6 @@ class MotionEstimatorNode(Node):
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if verdict.ok:
             kp = verdict.keypoints
-            n_ok = int(usable(np.asarray(kp, dtype=np.float64)[None], min_keypoints=1).sum())
-            if n_ok < self.cfg.min_keypoints:
-                self._input_notes[stamp] = (f'too_few_keypoints: {n_ok} of 17 (min_keypoints '
-                                            f'{self.cfg.min_keypoints}), treated as no detection')
         else:
             # no usable detection: the frame keeps its place in time and is filled in from its
             # neighbours; its status says why
