@@ -30,7 +30,8 @@ GRAD_SCALE = 10.0
 GRAD_CLIP = 5.0
 GRAD_DIM = 51
 PRIOR = slice(FEATURE_DIM, FEATURE_DIM + MOTION_DIM)     #: where the encoder mean sits in c_t
-CONDITION_DIM = FEATURE_DIM + MOTION_DIM + GRAD_DIM + 1
+GRADIENT = slice(PRIOR.stop, PRIOR.stop + GRAD_DIM)      #: where the reprojection gradient sits
+CONDITION_DIM = GRADIENT.stop + 1                        #: ... and the success mask last
 
 
 def reprojection_gradient(coco_cam: np.ndarray, keypoints_norm: np.ndarray) -> np.ndarray:
@@ -59,10 +60,9 @@ def condition(features: np.ndarray, prior: np.ndarray, gradient: np.ndarray | No
     out = np.zeros((len(feats), CONDITION_DIM))
     out[:, :FEATURE_DIM] = feats
     out[:, PRIOR] = prior
-    g0 = PRIOR.stop
     if success is not None:
         ok = np.asarray(success, dtype=bool)
         if gradient is not None:
-            out[:, g0:g0 + GRAD_DIM] = np.where(ok[:, None], gradient, 0.0)
+            out[:, GRADIENT] = np.where(ok[:, None], gradient, 0.0)
         out[:, -1] = ok
     return out

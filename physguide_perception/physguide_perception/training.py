@@ -58,7 +58,7 @@ from physguide_physics.tracker import Tracker, TrackerConfig
 
 from .diffusion import MotionScheduler, SchedulerConfig
 from .features import FEATURE_DIM, observation_features
-from .guidance import CONDITION_DIM, GRAD_DIM, PRIOR, condition, reprojection_gradient
+from .guidance import CONDITION_DIM, GRAD_DIM, GRADIENT, PRIOR, condition, reprojection_gradient
 from .models import Denoiser, DenoiserConfig, Encoder, EncoderConfig
 from .motion import LOCAL_ROT, REFERENCE_HEIGHT, ROOT_ROT, SCALE, Kinematics, MotionCodec, body_tree
 
@@ -450,6 +450,13 @@ def _plain(batch: dict) -> dict:
             'given': torch.zeros(b, dtype=torch.bool), 'x_in': torch.zeros_like(batch['x']), 't': torch.zeros(b)}
 
 
+def _inference_timesteps(cfg: DenoiserTrainConfig) -> tuple[MotionScheduler, list]:
+    """The scheduler and the timesteps of the T = ``rollout_steps`` schedule inference runs."""
+    sched = MotionScheduler(cfg.scheduler)
+    sched.set_timesteps(cfg.rollout_steps)
+    return sched, [int(t) for t in sched.timesteps]
+
+
 def _chain(model: Denoiser, x: torch.Tensor, cond: torch.Tensor, sched: MotionScheduler, ts: list,
            stop: np.ndarray) -> list:
     """Deterministic reverse steps (as at inference) from x_T; window b stops before step
@@ -473,9 +480,7 @@ def chain_samples(model: Denoiser, batch: dict, cfg: DenoiserTrainConfig, gen: t
     and per window the state at one random step i >= 1 as input at t_i (target x_0). Trained on
     forward-noised inputs alone, the model met states its own earlier steps make only at
     inference, and every later step made the estimate worse."""
-    sched = MotionScheduler(cfg.scheduler)
-    sched.set_timesteps(cfg.rollout_steps)
-    ts = [int(t) for t in sched.timesteps]
+    sched, ts = _inference_timesteps(cfg)
     b = len(batch['x'])
     x = batch['mu'] + batch['sigma'] * torch.randn(batch['mu'].shape, generator=gen)
     if len(ts) < 2:
@@ -505,9 +510,7 @@ def rollout_cache(model: Denoiser, encoder: Encoder, summary: dict, data: Window
     drawn = data.draw(rng, cfg.camera, cfg.detector, [data.windows[i] for i in picks])
     enc = encode_windows(encoder, summary, drawn)
     n = len(picks)
-    sched = MotionScheduler(cfg.scheduler)
-    sched.set_timesteps(cfg.rollout_steps)
-    ts = [int(t) for t in sched.timesteps]
+    sched, ts = _inference_timesteps(cfg)
     s_of = rng.choice(np.asarray(cfg.rollout_guided), size=n)
     first_guided = len(ts) - s_of                      # index of the first guided step
     gen = torch.Generator().manual_seed(int(rng.integers(1 << 31)))
@@ -618,9 +621,10 @@ def train_denoiser(data_dir: str | Path, out_dir: str | Path, cfg: DenoiserTrain
         row = {'epoch': epoch + 1, **{f'train_{key}': v / count for key, v in sums.items()}}
         model.eval()
         with torch.no_grad():
-            val = [val_plain] if val_cache is None else [val_plain, chain_samples(model, val_plain, cfg, torch.Generator().manual_seed(997)), val_cache]
-            vl = denoiser_losses(model, _cat(val),
-                                 alphas, fk, cfg, torch.Generator().manual_seed(999))
+            val = [val_plain]
+            if val_cache is not None:
+                val += [chain_samples(model, val_plain, cfg, torch.Generator().manual_seed(997)), val_cache]
+            vl = denoiser_losses(model, _cat(val), alphas, fk, cfg, torch.Generator().manual_seed(999))
         row.update({f'val_{key}': float(v) for key, v in vl.items()})
         row['seconds'] = round(time.time() - t0, 1)
         log.append(row)
@@ -663,7 +667,7 @@ def denoiser_losses(model: Denoiser, batch: dict, alphas, fk, cfg: DenoiserTrain
     x_plain = a.sqrt() * x0 + (1 - a).sqrt() * eps
     cond = batch['condition'].clone()
     drop = (guided & (torch.rand(b, generator=gen) < cfg.drop_gradient))[:, None, None]
-    cond[..., -52:-1] = torch.where(drop, torch.zeros_like(cond[..., -52:-1]), cond[..., -52:-1])
+    cond[..., GRADIENT] = torch.where(drop, torch.zeros_like(cond[..., GRADIENT]), cond[..., GRADIENT])
     x_in = torch.where(given[:, None, None], batch['x_in'], x_plain)
     t = torch.where(given, batch['t'], t_new)
     pred = model(x_in, t, cond)
