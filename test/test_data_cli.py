@@ -70,7 +70,23 @@ def test_any_user_directory_and_clear_failures(tmp_path):
     empty = tmp_path / 'empty'
     empty.mkdir()
     res = physguide('data', 'build', '--mocap', str(empty), '--out', str(tmp_path / 'o2'), '--no-progress')
-    assert res.returncode == 1 and 'no .bvh or .amc files' in res.stderr
+    assert res.returncode == 1 and 'no .bvh, .amc or .fbx files' in res.stderr
+
+
+def test_a_folder_where_every_file_fails_says_why(tmp_path):
+    bad = tmp_path / 'bad'
+    bad.mkdir()
+    (bad / 'charleston1.amc').write_text(':FULLY-SPECIFIED\n:DEGREES\n1\nroot 0 0 0 0 0 0\n')
+    (bad / 'empty.bvh').write_text('HIERARCHY\nROOT a\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n'
+                                   ' End Site\n {\n  OFFSET 0 1 0\n }\n}\nMOTION\nFrames: 0\nFrame Time: 0.1\n')
+    res = physguide('data', 'build', '--mocap', str(bad), '--out', str(tmp_path / 'out'), '--no-progress')
+    assert res.returncode == 1, res.stdout
+    assert 'data set:' not in res.stdout and 'nothing built' in res.stderr
+    assert 'charleston1.amc: no skeleton found' in res.stderr and 'charleston.asf' in res.stderr
+    assert 'no frames' in res.stderr and 'RuntimeWarning' not in res.stderr
+    assert 'built 0, failed 2' in res.stdout
+    ev = physguide('eval', '--mocap', str(bad), '--work', str(tmp_path / 'work'), '--no-progress')
+    assert ev.returncode == 1 and 'no skeleton found' in ev.stderr and 'all 2 files failed' in ev.stderr
 
 
 def test_synth_bag_has_observations_and_ground_truth(built, tmp_path):

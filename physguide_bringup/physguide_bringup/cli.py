@@ -149,22 +149,29 @@ def _default_mocap() -> str | None:
     return str(d) if d is not None else None
 
 
+def _skip_line(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
 def cmd_data_build(args) -> int:
     from physguide_physics.dataset import build, format_report
     from physguide_physics.mocap.clip import MocapError
     mocap = args.mocap or _default_mocap()
     if not mocap:
-        return _err('physguide data build', 'give --mocap <dir of BVH / ASF-AMC files> (no ../shared/data/mocap '
-                    'or $PHYSGUIDE_DATA/mocap here)', 2)
+        return _err('physguide data build', 'give --mocap <dir of BVH / ASF-AMC / FBX files> (no '
+                    '../shared/data/mocap or $PHYSGUIDE_DATA/mocap here)', 2)
     try:
-        report = build(mocap, args.out, progress=not args.no_progress, only=args.only, unit=args.unit, up=args.up)
+        report = build(mocap, args.out, progress=not args.no_progress, only=args.only, unit=args.unit, up=args.up,
+                       workers=args.workers, log=_skip_line)
     except MocapError as err:
         return _err('physguide data build', str(err))
-    print(format_report(report))
+    print(format_report(report, clips=not args.summary))
     if args.json:
         _write_json(args.json, report, 'report')
+    if not report['clips']:
+        return _err('physguide data build', f'nothing built: all {len(report["failed"])} files failed (reasons above)')
     print(f'data set: {args.out} (index.json, clips/, bodies/)')
-    return 1 if report['failed'] and not report['clips'] else 0
+    return 0
 
 
 def cmd_data_synth(args) -> int:
@@ -338,9 +345,15 @@ def cmd_eval(args) -> int:
         from physguide_physics.mocap.clip import MocapError
         data = args.work
         try:
-            build(args.mocap, data, progress=not args.no_progress)
+            built = build(args.mocap, data, progress=not args.no_progress, log=_skip_line)
         except (MocapError, OSError, ValueError) as err:
             return _err('physguide eval', f'{args.mocap}: {err}')
+        if not built['clips']:
+            return _err('physguide eval', f'{args.mocap}: no clip could be built: all {len(built["failed"])} '
+                        'files failed (reasons above)')
+        if built['failed']:
+            print(f'physguide eval: {len(built["failed"])} of {len(built["failed"]) + len(built["clips"])} files '
+                  'skipped (reasons above)', file=sys.stderr)
         split = 'all'
     else:
         split = args.split
@@ -575,11 +588,18 @@ def build_parser() -> argparse.ArgumentParser:
     dsub = _group(sub, 'data', 'motion capture data: build the data set, synthetic bags, pictures',
                   'Build the retargeted data set from BVH / ASF-AMC files, write synthetic observation bags, '
                   'and draw clips.', '<data command>')
-    db = dsub.add_parser('build', help='retarget a directory of BVH / ASF-AMC files onto the humanoid',
-                         description='Read every BVH and AMC file under --mocap, map it onto the canonical '
-                                     'skeleton, resample to 30 fps, fit a body per subject, retarget, and write '
-                                     'clips/, bodies/ and index.json under --out. Unchanged inputs are cached.')
+    db = dsub.add_parser('build', help='retarget a directory of BVH / ASF-AMC / FBX files onto the humanoid',
+                         description='Read every BVH, AMC (with its ASF) and FBX file under --mocap, also xz- or '
+                                     'gzip-compressed (the format comes from the content), map it onto the '
+                                     'canonical skeleton, resample to 30 fps, fit a body per subject, retarget, and '
+                                     'write clips/, bodies/ and index.json under --out. Unchanged inputs are '
+                                     'cached. A file that cannot be used is skipped with one line saying why; exit '
+                                     '1 only when nothing could be built.')
     db.add_argument('--mocap', help='directory of motion capture (default: ../shared/data/mocap when present)')
+    db.add_argument('--workers', type=int, help='processes reading and retargeting (default: one per CPU, '
+                    'at most 8)')
+    db.add_argument('--summary', action='store_true', help='print the failures and the summary, not the table '
+                    'of every clip')
     db.add_argument('--out', default='build/data', help='output directory (default build/data)')
     db.add_argument('--json', help='also write the report (per clip: frames, duration, errors) here')
     db.add_argument('--only', nargs='+', help='only clips whose id contains one of these strings')

@@ -1,6 +1,11 @@
+import sys
+from pathlib import Path
+
 import pytest
 
 from physguide_physics.datadir import default_mocap_dir
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))     # test helpers (fbx_fixture, ...)
 
 
 @pytest.fixture(scope='session')

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..rotations import euler_to_matrix
 from .clip import MocapClip, MocapError
+from .files import logical_stem, read_text
 
 INCH = 0.0254
 
@@ -30,10 +31,7 @@ def _fixed_axes(angles_deg: np.ndarray, order: str) -> np.ndarray:
 def read_asf(path: str | Path) -> dict:
     """Parse an ASF file into a dict: units, root, bones (name -> dict), children (name -> list)."""
     path = Path(path)
-    try:
-        lines = path.read_text(errors='replace').splitlines()
-    except OSError as err:
-        raise MocapError(f'{path}: cannot read: {err.strerror}') from None
+    lines = read_text(path).splitlines()
     units = {'mass': 1.0, 'length': 1.0, 'angle': 'deg'}
     root = {'order': ['tx', 'ty', 'tz', 'rx', 'ry', 'rz'], 'axis': 'xyz',
             'position': np.zeros(3), 'orientation': np.zeros(3)}
@@ -93,10 +91,7 @@ def read_asf(path: str | Path) -> dict:
 def read_amc(path: str | Path, skeleton: dict) -> dict[str, np.ndarray]:
     """Parse an AMC file against its skeleton: name -> (F, dof) degrees (or radians per :units)."""
     path = Path(path)
-    try:
-        lines = path.read_text(errors='replace').splitlines()
-    except OSError as err:
-        raise MocapError(f'{path}: cannot read: {err.strerror}') from None
+    lines = read_text(path).splitlines()
     dofs = {name: len(b['dof']) for name, b in skeleton['bones'].items()}
     dofs['root'] = len(skeleton['root']['order'])
     frames: list[dict] = []
@@ -173,6 +168,6 @@ def read_asf_amc(asf: str | Path, amc: str | Path, fps: float = 120.0) -> MocapC
         names.append(name)
         parents.append(names.index(parent))
     positions = np.stack([g_pos[nm] for nm in names], axis=1)
-    return MocapClip(Path(amc).stem, str(amc), names, parents, positions, float(fps),
+    return MocapClip(logical_stem(amc), str(amc), names, parents, positions, float(fps),
                      np.stack([rest[nm] for nm in names]),
                      meters_per_unit=INCH / float(sk['units'].get('length', 1.0)))

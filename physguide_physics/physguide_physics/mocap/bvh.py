@@ -15,6 +15,7 @@ import numpy as np
 
 from ..rotations import euler_to_matrix
 from .clip import MocapClip, MocapError
+from .files import logical_stem, read_text
 
 _CHANNELS = {'xposition', 'yposition', 'zposition', 'xrotation', 'yrotation', 'zrotation'}
 
@@ -28,10 +29,7 @@ def _tokens(text: str):
 def read_bvh(path: str | Path) -> MocapClip:
     """Read a BVH file; raises :class:`MocapError` naming the file, line and problem."""
     path = Path(path)
-    try:
-        text = path.read_text(errors='replace')
-    except OSError as err:
-        raise MocapError(f'{path}: cannot read: {err.strerror}') from None
+    text = read_text(path)
     head, sep, motion = text.partition('MOTION')
     if not sep:
         raise MocapError(f'{path}: no MOTION section (truncated or not a BVH file)')
@@ -103,6 +101,10 @@ def read_bvh(path: str | Path) -> MocapClip:
     missing = [n for n, o in zip(names, offsets) if o is None]
     if missing:
         raise MocapError(f'{path}: joints without OFFSET: {", ".join(missing)}')
+    bad_offsets = [n for n, o in zip(names, offsets) if not np.all(np.isfinite(o))]
+    bad_offsets += [f'End Site of {names[p]}' for p, o in end_sites if not np.all(np.isfinite(o))]
+    if bad_offsets:
+        raise MocapError(f'{path}: NaN or infinite OFFSET of {", ".join(bad_offsets)}')
 
     # --- MOTION ---
     lines = motion.splitlines()
@@ -112,7 +114,9 @@ def read_bvh(path: str | Path) -> MocapClip:
         frame_time = float(body[1].split(':')[1])
     except (IndexError, ValueError):
         raise MocapError(f'{path}: MOTION must start with "Frames: N" and "Frame Time: t"') from None
-    if frame_time <= 0:
+    if n_frames < 1:
+        raise MocapError(f'{path}: the MOTION section has no frames (Frames: {n_frames})')
+    if not np.isfinite(frame_time) or frame_time <= 0:
         raise MocapError(f'{path}: Frame Time must be positive, got {frame_time}')
     n_chan = sum(len(c) for c in channels)
     rows = body[2:]
@@ -136,7 +140,7 @@ def read_bvh(path: str | Path) -> MocapClip:
     all_names = names + [f'{names[p]}_end' if sum(1 for q, _ in end_sites if q == p) == 1
                          else f'{names[p]}_end{k}' for k, (p, _) in enumerate(end_sites)]
     all_parents = parents + [p for p, _ in end_sites]
-    return MocapClip(path.stem, str(path), all_names, all_parents, positions, 1.0 / frame_time, rest)
+    return MocapClip(logical_stem(path), str(path), all_names, all_parents, positions, 1.0 / frame_time, rest)
 
 
 def _forward(names, parents, offsets, channels, data, end_sites):

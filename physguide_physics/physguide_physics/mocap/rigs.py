@@ -237,6 +237,13 @@ def to_canonical(clip: MocapClip, rig_name: str | None = None, unit: float | Non
     ``unit`` (metres per file unit) and ``up`` (one of :data:`UP_AXES`) override what is
     inferred from the file.
     """
+    if clip.frames == 0:
+        raise MocapError(f'{clip.path}: no frames')
+    finite = np.isfinite(clip.positions).all(axis=(1, 2))
+    if not finite.all():
+        bad = np.where(~finite)[0]
+        raise MocapError(f'{clip.path}: NaN or infinite joint positions in {len(bad)} of {clip.frames} frames '
+                         f'(first: frame {bad[0]})')
     rig, funcs = match_rig(clip, rig_name)
     pos = clip.positions[1:] if rig.skip_first_frame and clip.frames > 1 else clip.positions
     canon = np.stack([funcs[j](pos) for j in JOINTS], axis=1)      # (F, 24, 3) file units
