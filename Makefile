@@ -25,17 +25,24 @@ test: setup
 	@$(PY) -m pytest; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
+# The benchmarks' fixed subset of the test split: its 17 clips outside cmu_more (CMU 7 and 94,
+# Meta's fair1 captures; 3,481 frames), so that `make bench` stays bounded as the data grows.
+# `physguide eval --split test` without --clips scores the whole split.
+BENCH_CLIPS := cmu_iclone CreativeInquiry facebookresearch
+
 # one BLAS thread: the tracker and retargeting figures are for one core
 bench: setup
 	@mkdir -p build/bench
 	$(PY) -m physguide_bringup.cli bench dds --json build/bench/dds.json
-	$(PY) -m physguide_bringup.cli data build --out build/data --no-progress > build/bench/data_build.txt
+	$(PY) -m physguide_bringup.cli data build --out build/data --no-progress --summary > build/bench/data_build.txt
 	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 \
-	  $(PY) -m physguide_bringup.cli bench tracker --data build/data --json build/bench/tracker.json --no-progress
+	  $(PY) -m physguide_bringup.cli bench tracker --data build/data --json build/bench/tracker.json --no-progress \
+	  --clips $(BENCH_CLIPS)
 	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 \
-	  $(PY) -m physguide_bringup.cli bench retarget --data build/data --json build/bench/retarget.json --no-progress
+	  $(PY) -m physguide_bringup.cli bench retarget --data build/data --json build/bench/retarget.json --no-progress \
+	  --clips $(BENCH_CLIPS)
 	$(PY) -m physguide_bringup.cli eval --split test --data build/data --json build/bench/eval.json \
-	  --plots build/bench/eval_plots --no-progress
+	  --plots build/bench/eval_plots --no-progress --clips $(BENCH_CLIPS)
 	rm -rf build/bench/synth_94_01
 	$(PY) -m physguide_bringup.cli data synth --clip 94_01 --data build/data -o build/bench/synth_94_01 --seed 1
 	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(PY) -m physguide_bringup.cli bench graph \

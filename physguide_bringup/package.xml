@@ -30,8 +30,6 @@
   <!-- rosbags has no rosdep key; install it with pip (see README) -->
 
   <test_depend>launch_testing</test_depend>
-  <test_depend>launch_testing_ros</test_depend>
-  <test_depend>launch_testing_ament_cmake</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

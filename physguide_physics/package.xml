@@ -20,7 +20,7 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
-  <!-- mujoco==4.0.1, mink==1.3.0 (with qpsolvers and daqp): pip (see README) -->
+  <!-- mujoco==4.0.1, mink==1.3.0 (with qpsolvers and daqp), ufbx==0.0.5 (FBX import): pip (see README) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -110,3 +110,76 @@ def publish_keypoints(n: int, topic: str = 'keypoints') -> None:
     res = subprocess.run([sys.executable, '-c', _PUBLISH_KEYPOINTS, str(n), topic],
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 0 and f'published {n}' in res.stdout, res.stderr[-2000:]
+
+
+_FEED_AND_COUNT = '''
+import collections, json, sys, time
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from physguide_bringup.bagio import read_messages
+from physguide_bringup.msgtypes import message_class
+
+spec = json.loads(sys.argv[1])
+rclpy.init()
+node = rclpy.create_node('physguide_test_feeder')
+qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+counts, stamps, reasons = collections.Counter(), collections.defaultdict(set), collections.defaultdict(collections.Counter)
+
+def on(topic):
+    def cb(msg):
+        counts[topic] += 1
+        header = getattr(msg, 'header', None)
+        if header is not None:
+            stamps[topic].add(header.stamp.sec * 10**9 + header.stamp.nanosec)
+        if hasattr(msg, 'reason'):
+            reasons[topic][msg.reason] += 1
+    return cb
+
+for topic, msgtype in spec['count'].items():
+    node.create_subscription(message_class(msgtype), topic, on(topic), qos)
+msgs = list(read_messages(spec['bag'], list(spec['play'])))
+types = {m.topic: m.msgtype for m in msgs}
+pubs = {t: node.create_publisher(message_class(types[t]), out, qos) for t, out in spec['play'].items()}
+deadline = time.monotonic() + 60
+for t, n in spec.get('subscribers', {}).items():
+    while pubs[t].get_subscription_count() < n and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+time.sleep(1.0)                       # the outputs' subscriptions are matched meanwhile
+period = 1.0 / spec.get('rate_hz', 30.0)
+for m in msgs:
+    pubs[m.topic].publish(deserialize_message(m.data, message_class(m.msgtype)))
+    if m.topic == spec['clock_topic']:
+        end = time.monotonic() + period
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.005)
+done = spec['done']
+deadline = time.monotonic() + spec.get('timeout', 90)
+last, quiet = sum(counts.values()), time.monotonic()
+while time.monotonic() < deadline:
+    rclpy.spin_once(node, timeout_sec=0.1)
+    if all(counts[t] >= n for t, n in done.items()) and time.monotonic() - quiet > 2.0:
+        break
+    if sum(counts.values()) != last:
+        last, quiet = sum(counts.values()), time.monotonic()
+print(json.dumps({'counts': counts, 'unique_stamps': {t: len(s) for t, s in stamps.items()},
+                  'reasons': reasons}))
+node.destroy_node()
+rclpy.shutdown()
+'''
+
+
+def feed_and_count(bag, play: dict, count: dict, done: dict, clock_topic: str, subscribers: dict | None = None,
+                   rate_hz: float = 30.0, timeout: float = 90.0) -> dict:
+    """From a separate process: publish the bag's ``play`` topics (bag topic -> graph topic) once
+    ``subscribers`` (bag topic -> number) are matched, one ``clock_topic`` message per 1/rate_hz s,
+    and count the messages on ``count`` (topic -> type) until ``done`` (topic -> number) is reached
+    and 2 s pass without a message (or ``timeout``). Returns counts, unique stamps and the statuses'
+    reasons per topic."""
+    import json
+    spec = {'bag': str(bag), 'play': play, 'count': count, 'done': done, 'clock_topic': clock_topic,
+            'subscribers': subscribers or {}, 'rate_hz': rate_hz, 'timeout': timeout}
+    res = subprocess.run([sys.executable, '-c', _FEED_AND_COUNT, json.dumps(spec)], capture_output=True,
+                         text=True, timeout=timeout + 120)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return json.loads(res.stdout.strip().splitlines()[-1])

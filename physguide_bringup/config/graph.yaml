@@ -33,8 +33,9 @@ motion_estimator:
     body: ""                # must match physics_tracker.body
     height: 1.75            # must match physics_tracker.height
     window: 16              # frames per estimate (H)
-    stride: 4               # new frames between estimates
-    lookahead: 4            # newest frames kept uncommitted (future context)
+    stride: 2               # new frames between estimates (the live default; 4 for bags, see README)
+    lookahead: 2            # newest frames kept uncommitted (future context)
+    min_frames: 8           # frames a new track needs before its first estimate
     steps: 5                # reverse diffusion steps T
     guided: 1               # physics-guided steps s (the last s of T; the best of the measured s)
     gradient: true          # reprojection gradient in the denoiser's condition

@@ -1,5 +1,6 @@
 # The physguide graph for live input, through to a humanoid robot: keypoints ->
-# keypoints_check -> (estimator, track_motion) -> physics_tracker -> robot_retargeter.
+# keypoints_check, and keypoints (+ camera_info) -> motion_estimator -> (track_motion) ->
+# physics_tracker -> joint_states, root_pose, contacts, tracking_status -> robot_retargeter.
 # Read by `physguide run --config` (pip mode) and launch/robot.launch.py (ROS 2 installs).
 # The robot's commands are on robot/joint_states (remap it to your controller's topic,
 # e.g. remappings: {robot/joint_states: /lowcmd_joint_states}).
@@ -9,6 +10,9 @@ graph:
   nodes:
     - name: keypoints_check
       executable: keypoints_check
+      package: physguide_perception
+    - name: motion_estimator
+      executable: motion_estimator
       package: physguide_perception
     - name: physics_tracker
       executable: physics_tracker
@@ -24,6 +28,34 @@ keypoints_check:
     min_keypoints: 6
     reliable: true
     qos_depth: 100
+
+motion_estimator:
+  ros__parameters:
+    models: ""              # folder with model.json + ONNX files; empty: the shipped models
+    body: ""                # must match physics_tracker.body
+    height: 1.75            # must match physics_tracker.height
+    window: 16              # frames per estimate (H)
+    stride: 2               # new frames between estimates (the live default; 4 for bags, see README)
+    lookahead: 2            # newest frames kept uncommitted (future context)
+    min_frames: 8           # frames a new track needs before its first estimate
+    steps: 5                # reverse diffusion steps T
+    guided: 1               # physics-guided steps s (the last s of T; the best of the measured s)
+    gradient: true          # reprojection gradient in the denoiser's condition
+    physics: true           # false: kinematic output only (motion/kinematic), no tracking
+    max_gap: 15             # frames without a detection before the person counts as gone
+    min_keypoints: 8        # keypoints a detection needs to count (fewer: treated as missing)
+    seed: 0
+    smooth: 2.0             # Gaussian smoothing (frames) of the final window's joint angles before tracking; 0: off
+    smooth_root: 8.0        # the same for the root position (the camera's depth jitters most)
+    camera_height: 1.5      # camera pose in the world (z up, floor at z = 0) ...
+    camera_pitch_deg: 0.0   # ... down positive
+    camera_roll_deg: 0.0
+    camera_yaw_deg: 0.0     # camera at the x-y origin looking along +x turned by this
+    frame_id: world
+    track_timeout_s: 5.0
+    flush_after_s: 0.5      # commit pending frames after this long without input
+    camera_wait_s: 2.0      # frames wait this long for the first camera_info
+    reliable: true
 
 physics_tracker:
   ros__parameters:

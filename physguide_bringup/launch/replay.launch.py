@@ -5,20 +5,35 @@
 
 The graph comes from the same YAML that `physguide run` reads (default
 config/replay.yaml): bag_player plays `bag`, bag_recorder writes `output`.
-The launch ends when the bag has been played (bag_player exits).
+The launch ends when the bag has been played (bag_player exits 0), after the graph's drain
+time; it exits 1 when the player fails (no such bag, a corrupt bag, ...).
 """
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import (DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler,
+from launch.actions import (DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction, RegisterEventHandler,
                             TimerAction)
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 
 from physguide_bringup.launch_support import graph_from_launch, network_actions, node_actions
+
+
+class PlaybackFailed(RuntimeError):
+    """The bag player ended with an error: `ros2 launch` reports it and exits 1."""
+
+
+def _after_playback(event, context, drain_s: float):
+    if event.returncode != 0:
+        # an exception in an event handler is how a launch file makes `ros2 launch` exit 1
+        raise PlaybackFailed(f'{event.action.name} exited with code {event.returncode}: the bag was not '
+                             'played (see its log above)')
+    return [LogInfo(msg=f'bag played; stopping the graph in {drain_s:g} s'),
+            TimerAction(period=drain_s,              # let the last outputs reach the recorder
+                        actions=[EmitEvent(event=Shutdown(reason='bag played'))])]
 
 
 def _nodes(context):
@@ -33,8 +48,7 @@ def _nodes(context):
     for action in player:
         actions.append(RegisterEventHandler(OnProcessExit(
             target_action=action,
-            on_exit=[TimerAction(period=graph.drain_s,   # let the last outputs reach the recorder
-                                 actions=[EmitEvent(event=Shutdown(reason='bag played'))])])))
+            on_exit=lambda event, ctx, drain=graph.drain_s: _after_playback(event, ctx, drain))))
     return actions
 
 

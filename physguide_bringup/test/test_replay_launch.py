@@ -1,8 +1,8 @@
-"""launch_testing: replay.launch.py bag:=<sample> plays the bag through the graph, records the
-outputs and ends by itself; every input frame has a status in the recorded bag.
+"""launch_testing: replay.launch.py bag:=<bag> plays the bag through the replay graph, records
+the outputs and ends by itself; every input frame has its status in the recorded bag.
 
-Runs where launch_testing is installed; skipped in pip mode, where
-test/test_run_graph.py checks the same through physguide run.
+Runs where launch_testing is installed; skipped in pip mode, where test/test_run_graph.py
+checks the same graph through physguide run.
 """
 
 import sys
@@ -13,31 +13,29 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from launch_common import SKIP_REASON, launch_dir, prepare_environment, spin_until  # noqa: E402
+from launch_common import SKIP_REASON, launch_dir, prepare_environment  # noqa: E402
 
 pytest.importorskip('launch_testing', reason=SKIP_REASON)
 pytest.importorskip('launch_ros', reason=SKIP_REASON)
 
 import launch_testing.actions  # noqa: E402
 import launch_testing.asserts  # noqa: E402
-import launch_testing.markers  # noqa: E402
-import rclpy  # noqa: E402
 from launch import LaunchDescription  # noqa: E402
 from launch.actions import IncludeLaunchDescription  # noqa: E402
 from launch.launch_description_sources import PythonLaunchDescriptionSource  # noqa: E402
 
-from physguide_bringup.bagio import bag_info  # noqa: E402
-from physguide_bringup.sample import write_sample_bag  # noqa: E402
-from physguide_msgs.msg import TrackingStatus  # noqa: E402
+from physguide_bringup.bagio import read_messages  # noqa: E402
+from physguide_bringup.sample import FAULTS, write_sample_bag  # noqa: E402
 
 prepare_environment()
 FRAMES = 60
 WORK = Path(tempfile.mkdtemp(prefix='physguide-replay-launch-'))
 SAMPLE, OUTPUT = WORK / 'sample', WORK / 'out'
+EXPECTED = {i: {'no_person': 'no_person', 'wrong_length': 'invalid_input', 'duplicate_stamp': 'duplicate_stamp',
+                'out_of_order': 'out_of_order'}[f] for i, f in FAULTS.items() if i < FRAMES and f != 'nan'}
 
 
 @pytest.mark.launch_test
-@launch_testing.markers.keep_alive
 def generate_test_description():
     write_sample_bag(SAMPLE, frames=FRAMES)
     replay = IncludeLaunchDescription(
@@ -46,18 +44,13 @@ def generate_test_description():
     return LaunchDescription([replay, launch_testing.actions.ReadyToTest()])
 
 
-class TestReplayPublishes(unittest.TestCase):
+class TestReplayRuns(unittest.TestCase):
 
-    def test_status_topic_carries_data(self):
-        rclpy.init()
-        node = rclpy.create_node('replay_launch_probe')
-        got = []
-        node.create_subscription(TrackingStatus, 'keypoints/status', got.append, 100)
-        try:
-            self.assertTrue(spin_until(node, lambda: len(got) > 0, 60.0), 'no keypoints/status data')
-        finally:
-            node.destroy_node()
-            rclpy.shutdown()
+    def test_the_player_plays_and_the_launch_ends_by_itself(self, proc_info):
+        # the player ends once the bag is played; the launch file then stops the graph after
+        # its drain time, which ends the recorder (its bag is finalised then)
+        proc_info.assertWaitForShutdown(process='bag_player', timeout=120)
+        proc_info.assertWaitForShutdown(process='bag_recorder', timeout=60)
 
 
 @launch_testing.post_shutdown_test()
@@ -66,6 +59,15 @@ class TestReplayOutputs(unittest.TestCase):
     def test_exit_codes(self, proc_info):
         launch_testing.asserts.assertExitCodes(proc_info)
 
-    def test_every_frame_has_a_status(self):
-        counts = {t.name: t.count for t in bag_info(OUTPUT).topics}
-        self.assertEqual(counts['/keypoints/status'], FRAMES)
+    def test_every_frame_has_its_status(self):
+        from rclpy.serialization import deserialize_message
+
+        from physguide_msgs.msg import TrackingStatus
+        statuses = [deserialize_message(m.data, TrackingStatus)
+                    for m in read_messages(OUTPUT, ['/keypoints/status'])]
+        self.assertEqual(len(statuses), FRAMES)                     # keypoints_check: one status per frame
+        self.assertEqual({i: s.reason for i, s in enumerate(statuses) if s.reason != 'ok'}, EXPECTED)
+
+    def test_good_frames_are_passed_on(self):
+        checked = list(read_messages(OUTPUT, ['/keypoints/checked']))
+        self.assertEqual(len(checked), FRAMES - len(EXPECTED))

@@ -174,7 +174,7 @@ def test_streaming_estimator_gives_every_frame_exactly_once(stride, lookahead, m
 def test_eval_command_scores_any_mocap_folder(tmp_path):
     import shutil
     from physguide_physics.dataset import discover
-    src = next(s for s in discover(MOCAP) if TEST_CLIP.split('__')[-1] in s.clip_id)
+    src = next(s for s in discover(MOCAP)[0] if TEST_CLIP.split('__')[-1] in s.clip_id)
     folder = tmp_path / 'my mocap'
     folder.mkdir()
     shutil.copy(src.path, folder / src.path.name)
