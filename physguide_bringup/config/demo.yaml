@@ -25,7 +25,7 @@ graph:
 bag_recorder:
   ros__parameters:
     output: build/demo/outputs
-    topics: [joint_states, root_pose, contacts, tracking_status, motion/status, motion/kinematic]
+    topics: [joint_states, root_pose, contacts, tracking_status, motion/status, motion/kinematic, body]
     storage: mcap
     qos_depth: 1000
 
@@ -48,6 +48,7 @@ bag_player:
     topics: [/keypoints, /camera_info, /ground_truth/camera_pose]
     publish_clock: true
     wait_for_subscribers: true
-    wait_for_topics: [/keypoints, /camera_info]
+    wait_for_topics: [/keypoints, /camera_info,    # the estimator subscribes to its input, the recorder to
+                      /motion/status, /joint_states, /contacts, /tracking_status, /root_pose]   # the outputs
     wait_timeout: 20.0
     start_delay: 1.5               # the recorder discovers the outputs meanwhile

@@ -39,7 +39,7 @@ bag_player:
     loop: false
     start_offset: 0.0
     publish_clock: true
-    wait_for_subscribers: true      # start once the graph is connected:
-    wait_for_topics: [keypoints]    # ... these topics have subscribers
+    wait_for_subscribers: true      # start once the graph is connected: the check subscribes to the
+    wait_for_topics: [keypoints, keypoints/status, keypoints/checked]   # input, the recorder to its outputs
     wait_timeout: 10.0
     start_delay: 0.5

@@ -56,5 +56,5 @@ bag_player:
     publish_clock: false
     wait_for_subscribers: true
     wait_for_topics: [joint_states, root_pose, contacts]
-    wait_timeout: 15.0
+    wait_timeout: 60.0               # a loaded machine may take long to start the retargeter
     start_delay: 2.0                # the recorder discovers the retargeter's outputs meanwhile

@@ -1,7 +1,7 @@
 """Replay a bag through the physguide graph and record the outputs.
 
     ros2 launch physguide_bringup replay.launch.py bag:=<bag dir> [output:=<new bag dir>]
-        [rate:=1.0] [config:=<replay graph.yaml>]
+        [rate:=1.0] [config:=<replay graph.yaml>] [stop_when_played:=true]
 
 The graph comes from the same YAML that `physguide run` reads (default
 config/replay.yaml): bag_player plays `bag`, bag_recorder writes `output`.
@@ -26,11 +26,13 @@ class PlaybackFailed(RuntimeError):
     """The bag player ended with an error: `ros2 launch` reports it and exits 1."""
 
 
-def _after_playback(event, context, drain_s: float):
+def _after_playback(event, context, drain_s: float, stop: bool):
     if event.returncode != 0:
         # an exception in an event handler is how a launch file makes `ros2 launch` exit 1
         raise PlaybackFailed(f'{event.action.name} exited with code {event.returncode}: the bag was not '
                              'played (see its log above)')
+    if not stop:
+        return [LogInfo(msg='bag played; the graph keeps running (stop_when_played:=false)')]
     return [LogInfo(msg=f'bag played; stopping the graph in {drain_s:g} s'),
             TimerAction(period=drain_s,              # let the last outputs reach the recorder
                         actions=[EmitEvent(event=Shutdown(reason='bag played'))])]
@@ -45,10 +47,11 @@ def _nodes(context):
     graph = graph_from_launch(LaunchConfiguration('config').perform(context), overrides)
     actions = node_actions(graph)
     player = [a for a, e in zip(actions, graph.nodes) if e.name in graph.stop_when_finished]
+    stop = LaunchConfiguration('stop_when_played').perform(context).lower() not in ('false', '0', 'no')
     for action in player:
         actions.append(RegisterEventHandler(OnProcessExit(
             target_action=action,
-            on_exit=lambda event, ctx, drain=graph.drain_s: _after_playback(event, ctx, drain))))
+            on_exit=lambda event, ctx, drain=graph.drain_s: _after_playback(event, ctx, drain, stop))))
     return actions
 
 
@@ -60,6 +63,9 @@ def generate_launch_description():
                               description='bag directory to record the outputs to (must not exist); '
                                           'empty: the config default'),
         DeclareLaunchArgument('rate', default_value='1.0', description='playback speed factor'),
+        DeclareLaunchArgument('stop_when_played', default_value='true',
+                              description='end the launch (after the drain time) once the bag is played; '
+                                          'false: keep the graph running (launch_testing ends it)'),
         DeclareLaunchArgument('config', default_value=os.path.join(share, 'config', 'replay.yaml'),
                               description='replay graph YAML'),
         *network_actions(),

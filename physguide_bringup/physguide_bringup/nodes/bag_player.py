@@ -44,7 +44,8 @@ class BagPlayerNode(Node):
         d('wait_for_subscribers', False, ParameterDescriptor(
             description='before playing, wait until each topic of wait_for_topics has a subscriber'))
         d('wait_for_topics', [''], ParameterDescriptor(
-            description='topics wait_for_subscribers waits for; [""] or empty means every played topic',
+            description='topics wait_for_subscribers waits for (played ones: a matched subscription; others, such as a '
+                        'graph\'s outputs a recorder takes: a subscriber in the graph); [""] or empty: every played topic',
             read_only=True))
         d('wait_timeout', 10.0, ParameterDescriptor(
             description='seconds to wait for subscribers before playing anyway'))
@@ -82,9 +83,14 @@ class BagPlayerNode(Node):
         deadline = time.monotonic() + float(self.get_parameter('wait_timeout').value)
         names = {self.resolve_topic_name(t) for t in self.get_parameter('wait_for_topics').value if t}
         pubs = {n: p for n, p in self._pubs.items() if not names or n in names}
+        others = sorted(names - set(self._pubs))   # not played: e.g. a graph's outputs, which a recorder takes
+
+        def subscribed(name):
+            # a topic we play: a subscription matched with our publisher; any other: one in the graph
+            return (pubs[name].get_subscription_count() if name in pubs else self.count_subscribers(name)) > 0
         lonely = []
         while time.monotonic() < deadline and self.context.ok():
-            lonely = [n for n, p in pubs.items() if p.get_subscription_count() == 0]
+            lonely = [n for n in [*pubs, *others] if not subscribed(n)]
             if not lonely:
                 return
             time.sleep(0.05)

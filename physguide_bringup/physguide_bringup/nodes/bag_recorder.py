@@ -77,10 +77,12 @@ class BagRecorderNode(Node):
             infos = self.get_publishers_info_by_topic(name)
             reliable = bool(infos) and all(
                 i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
+            latched = bool(infos) and all(   # latched topics (robot_description, body): get the last message
+                i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
             qos = QoSProfile(
                 history=HistoryPolicy.KEEP_LAST, depth=self._depth,
                 reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                durability=DurabilityPolicy.VOLATILE)
+                durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
             self._subs[name] = self.create_subscription(
                 cls, name, lambda data, topic=name: self._on_message(topic, data), qos, raw=True)
             self.get_logger().info(f'subscribed {name} [{msgtype}] '
