@@ -35,3 +35,10 @@ def test_demo_runs_the_whole_graph(tmp_path):
         assert (tmp_path / name).stat().st_size > 10_000, name
     success = float(re.search(r'tracking success ([0-9.]+) %', res.stdout).group(1))
     assert 0.0 <= success <= 100.0
+    # the pictures show the contacts the tracker reports (its foot bodies, heel or toes)
+    drawn, simulated = map(int, re.search(r'a foot contact drawn in (\d+) of (\d+) frames', res.stdout).groups())
+    assert drawn >= 0.8 * simulated > 0
+    import cv2
+    png = cv2.imread(str(tmp_path / 'humanoid.png'))
+    circles = (png[..., 2] > 200) & (png[..., 1] < 40) & (png[..., 0] < 40)   # the red contact circles
+    assert circles.sum() > 100

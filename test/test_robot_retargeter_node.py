@@ -125,3 +125,20 @@ def test_export_bvh_reads_back_without_robot_data(tmp_path):
     assert bad.returncode == 1 and 'physguide export: error' in bad.stderr
     none = physguide('export', '--bag', str(tmp_path / 'run'))
     assert none.returncode == 2
+
+
+def test_export_takes_the_runs_body_refuses_another_and_creates_folders(tmp_path):
+    tall = build_humanoid(BodyDims.standard(1.99))
+    q, contacts = _stepping(tall, n=10)
+    write_run_bag(q, tall, tmp_path / 'run', contacts=contacts)      # carries /body, as the tracker's runs do
+    out = tmp_path / 'new' / 'folder' / 'h.bvh'
+    res = physguide('export', '--bag', str(tmp_path / 'run'), '--bvh', str(out))
+    assert res.returncode == 0, res.stderr
+    clip = read_bvh(out)                                  # the run's 1.99 m body, not a default 1.75 m one
+    shin = clip.rest_positions[clip.index('left_ankle')] - clip.rest_positions[clip.index('left_knee')]
+    assert np.allclose(shin, WORLD_TO_BVH @ tall.dims.offset('left_ankle') * 100, atol=1e-3)
+    bad = physguide('export', '--bag', str(tmp_path / 'run'), '--bvh', str(tmp_path / 'x.bvh'), '--height', '1.75')
+    assert bad.returncode == 1 and '1.99 m' in bad.stderr and '1.75 m' in bad.stderr
+    assert 'Traceback' not in bad.stderr and not (tmp_path / 'x.bvh').exists()
+    same = physguide('export', '--bag', str(tmp_path / 'run'), '--bvh', str(tmp_path / 'y.bvh'), '--height', '1.99')
+    assert same.returncode == 0, same.stderr

@@ -150,23 +150,62 @@ def bag_summary(path: str | os.PathLike) -> BagInfo:
             raise BagError(f'{path}: cannot read the bag index: {err}') from None
 
 
+def bag_typestore(reader):
+    """A typestore of the bag's own message definitions (what its writer recorded), with our
+    typestore's types for connections that carry none."""
+    from rosbags.interfaces import MessageDefinitionFormat
+    from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+    types = {}
+    ours = typestore()
+    for conn in reader.connections:
+        fmt = conn.msgdef.format
+        try:
+            if fmt == MessageDefinitionFormat.MSG and conn.msgdef.data:
+                types.update(get_types_from_msg(conn.msgdef.data, conn.msgtype))
+                continue
+            if fmt == MessageDefinitionFormat.IDL and conn.msgdef.data:
+                sep = '=' * 80 + '\n'
+                parts = (conn.msgdef.data.split(sep)[1:] if conn.msgdef.data.startswith(f'{sep}IDL: ')
+                         else ['IDL: x\n' + conn.msgdef.data])
+                for part in parts:
+                    types.update(get_types_from_idl(part.split('\n', 1)[1]))
+                continue
+        except Exception as err:  # noqa: BLE001 - a damaged definition is damage too
+            raise BagError(f'topic {conn.topic}: its message definition cannot be parsed: {err}') from None
+        if conn.msgtype not in ours.fielddefs:
+            raise BagError(f'topic {conn.topic}: the bag has no definition of {conn.msgtype} and it is unknown here')
+    store = get_typestore(Stores.EMPTY)
+    store.register({**{k: v for k, v in ours.fielddefs.items()}, **types})
+    return store
+
+
 def bag_info(path: str | os.PathLike) -> BagInfo:
-    """Summary of a bag. Reads every message once, so truncated or corrupt data is found here."""
+    """Summary of a bag. Reads and decodes every message once (with the bag's own message
+    definitions), so truncated or corrupt data is found here: :class:`BagError` names the first
+    damaged message (topic, its index on the topic, its time)."""
     path = Path(path)
     counts: dict[str, int] = {}
     start = end = None
     total = 0
     with _reading(path) as reader:
         listed = reader.message_count
+        store = bag_typestore(reader)
+        last = None
         try:
-            for conn, t, _raw in reader.messages():
+            for conn, t, raw in reader.messages():
+                last = (conn.topic, counts.get(conn.topic, 0), t)
+                store.deserialize_cdr(raw, conn.msgtype)
                 counts[conn.topic] = counts.get(conn.topic, 0) + 1
                 start = t if start is None else min(start, t)
                 end = t if end is None else max(end, t)
                 total += 1
             types = {c.topic: c.msgtype for c in reader.connections}
         except Exception as err:  # noqa: BLE001
-            raise BagError(f'{path}: bag is truncated or corrupt after {total} messages: {err}') from None
+            if last is not None and counts.get(last[0], 0) == last[1]:      # this message failed to decode
+                raise BagError(f'{path}: damaged message: {last[0]} message {last[1]} (time {last[2] * 1e-9:.9f} s, '
+                               f'{total} messages read before it): {type(err).__name__}: {err}') from None
+            after = f' (after {last[0]} message {last[1]}, time {last[2] * 1e-9:.9f} s)' if last else ''
+            raise BagError(f'{path}: bag is truncated or corrupt after {total} messages{after}: {err}') from None
     if listed and total != listed:
         raise BagError(f'{path}: metadata lists {listed} messages but only {total} could be read '
                        '(bag truncated?)')
@@ -204,6 +243,21 @@ def read_messages(path: str | os.PathLike, topics: Sequence[str] | None = None,
             raise
         except Exception as err:  # noqa: BLE001
             raise BagError(f'{path}: bag is truncated or corrupt after {n} messages: {err}') from None
+
+
+def decode_messages(path: str | os.PathLike, topics: Sequence[str] | None = None) -> Iterator[tuple[BagMessage, object]]:
+    """(message, decoded message) of the bag's ``topics``; a message that cannot be decoded is a
+    :class:`BagError` naming its topic, index and time (never a deserializer's traceback)."""
+    store = typestore()
+    index: dict[str, int] = {}
+    for m in read_messages(path, topics):
+        k = index.get(m.topic, 0)
+        index[m.topic] = k + 1
+        try:
+            yield m, store.deserialize_cdr(m.data, m.msgtype)
+        except Exception as err:  # noqa: BLE001 - rosbags raises several types for damaged data
+            raise BagError(f'{path}: damaged message: {m.topic} message {k} (time {m.log_time_ns * 1e-9:.9f} s): '
+                           f'{type(err).__name__}: {err}') from None
 
 
 class BagWriter:
@@ -246,9 +300,44 @@ class BagWriter:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
+            for mcap in self.path.glob('*.mcap'):
+                add_chunk_crcs(mcap)
 
     def __enter__(self) -> 'BagWriter':
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def add_chunk_crcs(path: str | os.PathLike) -> int:
+    """Write the CRC-32 of every uncompressed chunk of an MCAP file into its chunk record, so that
+    readers detect damaged data (rosbags writes 0, "no CRC"). Returns the number of chunks."""
+    import struct
+    from binascii import crc32
+    n = 0
+    with open(path, 'r+b') as f:
+        magic = f.read(8)
+        if magic != b'\x89MCAP0\r\n':
+            raise BagError(f'{path}: not an MCAP file')
+        while True:
+            head = f.read(9)
+            if len(head) < 9:
+                break
+            op, length = head[0], struct.unpack('<Q', head[1:])[0]
+            start = f.tell()
+            if op == 0x0F:                      # DataEnd: the summary follows
+                break
+            if op == 0x06:                      # Chunk: start, end, uncompressed size, crc, compression, records
+                body = f.read(length)
+                (size,) = struct.unpack_from('<Q', body, 16)
+                (clen,) = struct.unpack_from('<I', body, 28)
+                compression = body[32:32 + clen].decode()
+                (rlen,) = struct.unpack_from('<Q', body, 32 + clen)
+                records = body[40 + clen:40 + clen + rlen]
+                if compression == '' and len(records) == size:
+                    f.seek(start + 24)
+                    f.write(struct.pack('<I', crc32(records)))
+                    n += 1
+            f.seek(start + length)
+    return n

@@ -117,13 +117,15 @@ def cmd_bag_record(args) -> int:
 
 def cmd_bag_from_video(args) -> int:
     from .bagio import BagError
-    from .videobag import VideoBagError, load_camera_yaml, write_video_bag
+    from .videobag import VideoBagError, VideoBagInterrupted, load_camera_yaml, write_video_bag
     prog = 'physguide bag from-video'
     try:
         camera = load_camera_yaml(args.camera_info) if args.camera_info else None
         s = write_video_bag(args.video, args.output, fps=args.fps, camera=camera, fov_deg=args.fov,
                             keypoints=args.keypoints, max_frames=args.max_frames, storage=args.storage,
                             frame_id=args.frame_id, start_s=args.start, progress=not args.no_progress)
+    except VideoBagInterrupted as err:
+        return _err(prog, str(err), err.exit_code)
     except (VideoBagError, BagError) as err:
         return _err(prog, str(err))
     except Exception as err:  # noqa: BLE001 - the detector or the video library failing: one line
@@ -210,17 +212,16 @@ def cmd_data_show(args) -> int:
 # --- export ----------------------------------------------------------------------
 
 def cmd_export(args) -> int:
-    from physguide_physics.humanoid import BodyDims, HumanoidError, build_humanoid
+    from physguide_physics.humanoid import HumanoidError, build_humanoid
     from physguide_physics.mocap.clip import MocapError
     from physguide_physics.robot.mapping import RobotRetargetError
-    from physguide_physics.robot.retarget import body_from_json
 
     from .bagio import BagError
-    from .export import ExportError, export_run
+    from .export import ExportError, choose_body, export_run
     if not args.bvh and not args.robot_csv:
         return _err('physguide export', 'give --bvh and/or --robot-csv', 2)
     try:
-        dims = body_from_json(args.body) if args.body else BodyDims.standard(args.height)
+        dims = choose_body(args.bag, args.body, args.height)
         lines = export_run(args.bag, build_humanoid(dims), bvh=args.bvh, robot_csv=args.robot_csv,
                            robot=args.robot, model=args.robot_model, retarget=args.retarget)
     except (ExportError, BagError, MocapError, RobotRetargetError, HumanoidError, OSError) as err:
@@ -716,8 +717,10 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument('--robot', default='g1', help='robot for --robot-csv when retargeting (g1, h1 or a mapping YAML)')
     ex.add_argument('--robot-model', help='robot MJCF (default: the mapping\'s, in the data folder)')
     ex.add_argument('--retarget', action='store_true', help='retarget even when the bag has /robot/joint_states')
-    ex.add_argument('--body', help='human body JSON (bodies/<id>.json) the run used; default: standard body')
-    ex.add_argument('--height', type=float, default=1.75, help='height of the standard body (m, default 1.75)')
+    ex.add_argument('--body', help='human body JSON (bodies/<id>.json) the run used (default: the body recorded '
+                    'in the bag, /body; a different one is refused)')
+    ex.add_argument('--height', type=float, help='the run used the standard body of this height (m); for bags '
+                    'without /body')
     ex.set_defaults(func=cmd_export)
 
     d = sub.add_parser('demo', help='run the main job on the embedded sample input',
@@ -740,8 +743,16 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     rosenv.apply_network_defaults()
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()
+        return code
     except KeyboardInterrupt:
+        return 0
+    except BrokenPipeError:
+        # the reader of our output went away (`physguide bag info X | head -1`): end quietly
+        import os
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
         return 0
 
 

@@ -263,7 +263,8 @@ def show_robot(clip_path: str | Path, data_dir: str | Path, out: str | Path, rob
     import matplotlib.pyplot as plt
     import mujoco
     from physguide_physics.humanoid import build_humanoid
-    from physguide_physics.robot.retarget import RobotRetargeter, body_from_json
+    from physguide_physics.body import body_from_json
+    from physguide_physics.robot.retarget import RobotRetargeter
     clip = load_clip(clip_path)
     body = Path(data_dir) / 'bodies' / f'{clip["body"]}.json'
     if not body.is_file():

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .bagio import read_messages, typestore
+from .bagio import BagError, bag_info, decode_messages
 from .paths import config_file
 
 SAMPLE = Path(__file__).resolve().parent / 'sample_data' / 'walk_cmu_007_05'
@@ -46,10 +46,8 @@ def _ns(stamp) -> int:
 
 def read_run(sample: Path, outputs: Path) -> dict:
     """Inputs, ground truth and recorded outputs, by stamp."""
-    store = typestore()
-
     def load(bag, topic):
-        return [store.deserialize_cdr(m.data, m.msgtype) for m in read_messages(bag, [topic])]
+        return [msg for _, msg in decode_messages(bag, [topic])]
     inputs = load(sample, '/keypoints')
     info = load(sample, '/camera_info')[0]
     pose = load(sample, '/ground_truth/camera_pose')[0].pose
@@ -88,6 +86,20 @@ def simulated_qpos(run: dict, humanoid) -> dict:
             if n in index:
                 q[7 + index[n]] = v
         out[st] = q
+    return out
+
+
+def contact_bodies(contacts) -> list[str]:
+    """Bodies of a ContactArray that touch the floor and are a joint of the skeleton (the tracker
+    reports the foot's bodies: left_ankle / right_ankle for the heel, left_foot / right_foot for
+    the toes), in the message's order, without repeats."""
+    from physguide_physics.skeleton import JOINTS
+    if contacts is None:
+        return []
+    out = []
+    for c in contacts.contacts:
+        if c.in_contact and c.body_name in JOINTS and c.body_name not in out:
+            out.append(c.body_name)
     return out
 
 
@@ -146,6 +158,7 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0) -> dict:
     size = 360
     scale = size * 0.8 / max(humanoid.dims.height + 0.2, 1.0)
     feet = {'left_ankle': JOINTS.index('left_ankle'), 'right_ankle': JOINTS.index('right_ankle')}
+    drawn = set()                       # stamps with a foot contact drawn
 
     def panel(st):
         img = np.full((size, size, 3), 255, np.uint8)
@@ -156,12 +169,10 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0) -> dict:
         for _, hull, colour in _robot_silhouettes(model, data, centre, size, scale, 0):
             cv2.fillConvexPoly(img, hull, colour, cv2.LINE_AA)
             cv2.polylines(img, [hull], True, (70, 70, 90), 1, cv2.LINE_AA)
-        ca = run['contacts'].get(st)
-        if ca is not None:
-            for c in ca.contacts:
-                if c.in_contact and c.body_name in feet:
-                    q = _view(sim_joints[st][feet[c.body_name]], centre, size, scale)
-                    cv2.circle(img, (int(q[0]), int(q[1])), 9, (0, 0, 230), 2, cv2.LINE_AA)
+        for body in contact_bodies(run['contacts'].get(st)):
+            q = _view(sim_joints[st][JOINTS.index(body)], centre, size, scale)
+            cv2.circle(img, (int(q[0]), int(q[1])), 9, (0, 0, 230), 2, cv2.LINE_AA)
+            drawn.add(st)
         cv2.putText(img, f'simulated humanoid  t = {(st - t0) * 1e-9:.2f} s', (8, 18), cv2.FONT_HERSHEY_SIMPLEX,
                     0.45, (60, 60, 60), 1, cv2.LINE_AA)
         return img
@@ -188,8 +199,8 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0) -> dict:
         ax.plot(t, [run['gt'][st][idx, 2] if st in run['gt'] else np.nan for st in done], 'k-', lw=1.2,
                 label='ground truth')
         ax.plot(t, [sim_joints[st][idx, 2] for st in done], color='tab:green', lw=1.2, label='simulated')
-        touch = [any(c.in_contact and c.body_name == name for c in run['contacts'][st].contacts)
-                 if st in run['contacts'] else False for st in done]
+        side = name.split('_')[0]
+        touch = [any(b.startswith(side + '_') for b in contact_bodies(run['contacts'].get(st))) for st in done]
         ax.fill_between(t, 0, 0.03, where=touch, color='tab:red', alpha=0.35, step='mid', label='simulated contact')
         ax.set_ylabel(f'{name.replace("_", " ")} z (m)')
         ax.legend(fontsize=8, loc='upper right')
@@ -203,6 +214,7 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0) -> dict:
     plt.close(fig)
     files['contacts and error plot'] = out / 'contacts_and_error.png'
     return {'files': files, 'frames_out': len(run['joints']), 'simulated': len(done),
+            'contact_frames': len(drawn),
             'success': float(np.mean(ok)) if ok else 0.0,
             'mean_error_mm': float(np.nanmean(err)) if err else float('nan'),
             'lowest_mm': float(np.min(list(lowest.values())) * 1000) if lowest else float('nan')}
@@ -217,6 +229,14 @@ def run_demo(out_dir: str | Path = 'build/demo', processes: bool = False, sample
     out.mkdir(parents=True, exist_ok=True)
     sample = Path(sample) if sample else SAMPLE
     body = Path(body) if body else SAMPLE_BODY
+    try:                           # a damaged or unsuitable input: one line, before the graph starts
+        topics = {t.name for t in bag_info(sample).topics}
+        missing = sorted({'/keypoints', '/camera_info', '/ground_truth/camera_pose', '/ground_truth/motion'} - topics)
+        if missing:
+            raise BagError(f'{sample}: not a sample bag of physguide data synth (lacks {", ".join(missing)})')
+    except BagError as err:
+        _log(f'error: {err}')
+        return 1
     outputs = out / 'outputs'
     shutil.rmtree(outputs, ignore_errors=True)
     cmd = [sys.executable, '-m', 'physguide_bringup.cli', 'run', '-c', str(config_file('demo.yaml')),
@@ -232,7 +252,11 @@ def run_demo(out_dir: str | Path = 'build/demo', processes: bool = False, sample
     if res.returncode != 0:
         _log(f'physguide run failed with exit code {res.returncode}')
         return res.returncode
-    run = read_run(sample, outputs)
+    try:
+        run = read_run(sample, outputs)
+    except BagError as err:
+        _log(f'error: {err}')
+        return 1
     summary = write_outputs(run, subject_humanoid(body), out)
     n_in = len(run['inputs'])
     reasons = Counter(m.reason for m in run['estimator'].values())
@@ -244,7 +268,8 @@ def run_demo(out_dir: str | Path = 'build/demo', processes: bool = False, sample
     print(f'\nSummary: {n_in} keypoint frames in ({n_in / 30.0:.1f} s at 30 fps), {summary["frames_out"]} '
           f'joint_states out, tracking success {100 * summary["success"]:.1f} %, mean joint error '
           f'{summary["mean_error_mm"]:.0f} mm (pelvis-aligned, against the ground truth), lowest point of the '
-          f'simulated body {summary["lowest_mm"]:.1f} mm. Estimator statuses: '
+          f'simulated body {summary["lowest_mm"]:.1f} mm, a foot contact drawn in {summary["contact_frames"]} of '
+          f'{summary["simulated"]} frames. Estimator statuses: '
           f'{", ".join(f"{k} {v}" for k, v in sorted(reasons.items()))}; every input frame accounted for: '
           f'{"yes" if accounted else "NO"}. Graph wall time {wall:.1f} s including start-up '
           f'({n_in / max(wall, 1e-9):.1f} frames/s end to end at playback rate 1.0).')

@@ -14,7 +14,7 @@ import numpy as np
 
 from physguide_physics.conversions import FOOT_BODIES
 
-from .bagio import BagWriter, bag_summary, read_messages, typestore
+from .bagio import BagWriter, bag_summary, decode_messages, typestore
 
 
 class ExportError(RuntimeError):
@@ -33,14 +33,12 @@ def _pose7(pose) -> np.ndarray:
 def read_run(bag: str | Path, prefix: str = '') -> dict:
     """{'stamps': (F,) ns, 'names': [...], 'positions': (F, n), 'root': (F, 7) or None,
     'contacts': (F, 2) bool or None} of ``<prefix>joint_states`` (+ root_pose, contacts) in a bag."""
-    store = typestore()
     topics = {f'/{prefix}joint_states': 'joints', f'/{prefix}root_pose': 'root', f'/{prefix}contacts': 'contacts'}
     got = {'joints': {}, 'root': {}, 'contacts': {}}
     present = {t.name for t in bag_summary(bag).topics}
     if f'/{prefix}joint_states' not in present:
         raise ExportError(f'{bag}: no /{prefix}joint_states topic (topics: {", ".join(sorted(present))})')
-    for m in read_messages(bag, [t for t in topics if t in present]):
-        msg = store.deserialize_cdr(m.data, m.msgtype)
+    for m, msg in decode_messages(bag, [t for t in topics if t in present]):
         kind = topics[m.topic]
         ns = _stamp_ns(msg.header)
         if kind == 'joints':
@@ -110,11 +108,47 @@ def write_robot_csv(path: str | Path, stamps: np.ndarray, names, joints: np.ndar
     return path
 
 
+def recorded_body(bag: str | Path):
+    """The body a recorded run was made with (the tracker's latched ``/body``), or None."""
+    from physguide_physics.body import body_from_dict
+    import json
+    if '/body' not in {t.name for t in bag_summary(bag).topics}:
+        return None
+    for _, msg in decode_messages(bag, ['/body']):
+        text = msg.data
+        try:
+            return body_from_dict(json.loads(text), f'{bag}: /body')
+        except ValueError as err:
+            raise ExportError(f'{bag}: /body is not a body: {err}') from None
+    return None
+
+
+def choose_body(bag: str | Path, body: str | Path | None = None, height: float | None = None):
+    """The body to export a run with: the run's own (``/body`` in the bag) unless the user gives
+    one (``body`` JSON or a standard body of ``height``); a given body that differs from the run's
+    by more than 5 mm is refused, and a bag without ``/body`` needs one given."""
+    from physguide_physics.body import body_difference, body_from_json, describe
+    from physguide_physics.humanoid import BodyDims
+    rec = recorded_body(bag)
+    given = body_from_json(body) if body else (BodyDims.standard(float(height)) if height is not None else None)
+    if rec is not None and given is not None and body_difference(rec, given) > 0.005:
+        what = f'--body {body}' if body else f'--height {height:g}'
+        raise ExportError(f'{bag} was recorded with a {describe(rec)} body, but {what} is a {describe(given)} '
+                          'body: leave it out to use the run\'s body, or give the body the run used')
+    if rec is None and given is None:
+        raise ExportError(f'{bag} does not carry the body of the run (no /body topic: recorded without it): '
+                          'give --body bodies/<id>.json or --height of the standard body the run used')
+    return rec if rec is not None else given
+
+
 def export_run(bag: str | Path, humanoid, bvh: str | Path | None = None, robot_csv: str | Path | None = None,
                robot: str = 'g1', model: str | None = None, retarget: bool = False) -> list[str]:
     """Write the BVH and / or robot CSV of a recorded run; returns lines to print."""
     from physguide_physics.mocap.bvh import write_bvh
     lines = []
+    for target in (bvh, robot_csv):           # before any work: a bad folder fails at once
+        if target:
+            Path(target).parent.mkdir(parents=True, exist_ok=True)
     run = read_run(bag)
     q = human_qpos(run, humanoid)
     fps = fps_of(run['stamps'])
@@ -152,12 +186,16 @@ def write_run_bag(qpos: np.ndarray, humanoid, out: str | Path, fps: float = 30.0
     Header, Time = T['std_msgs/msg/Header'], T['builtin_interfaces/msg/Time']
     Point, Pose, Quaternion = T['geometry_msgs/msg/Point'], T['geometry_msgs/msg/Pose'], T['geometry_msgs/msg/Quaternion']
     Vector3 = T['geometry_msgs/msg/Vector3']
+    from physguide_physics.body import body_to_json
     topics = {'/joint_states': 'sensor_msgs/msg/JointState', '/root_pose': 'geometry_msgs/msg/PoseStamped',
               '/contacts': 'physguide_msgs/msg/ContactArray'}
     q = np.asarray(qpos, dtype=np.float64)
     with BagWriter(out, storage) as bag:
         for topic, msgtype in topics.items():
             bag.add_topic(topic, msgtype)
+        bag.add_topic('/body', 'std_msgs/msg/String')
+        bag.write('/body', start_s * 1_000_000_000 - 1,
+                  store.serialize_cdr(T['std_msgs/msg/String'](data=body_to_json(humanoid.dims)), 'std_msgs/msg/String'))
         for f in range(len(q)):
             t_ns = start_s * 1_000_000_000 + int(round(f * 1e9 / fps))
             header = Header(stamp=Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000), frame_id='world')

@@ -200,6 +200,14 @@ def read_frames(cap, fps: float | None = None, max_frames: int = 0):
         k += 1
 
 
+class VideoBagInterrupted(RuntimeError):
+    """Conversion stopped by a signal at a frame boundary; the bag is closed and complete."""
+
+    def __init__(self, message: str, frames: int, exit_code: int):
+        super().__init__(message)
+        self.frames, self.exit_code = frames, exit_code
+
+
 def write_video_bag(video: str | os.PathLike, out: str | os.PathLike, *, fps: float | None = None,
                     camera: CameraModel | None = None, fov_deg: float = DEFAULT_FOV_DEG,
                     keypoints: bool = False, max_frames: int = 0, storage: str = 'mcap',
@@ -259,12 +267,22 @@ def _write(cap, out: Path, storage, fps, camera, fov_deg, detector, max_frames, 
             detector.close()
         raise
     bar = tqdm(**bar)
+    # Ctrl-C (SIGINT) and SIGTERM stop at a frame boundary: every frame in the bag is complete
+    import signal
+    import threading
+    stop = []
+    handlers = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            handlers[sig] = signal.signal(sig, lambda signum, _frame: stop.append(signum))
     try:
         with bag:
             for topic, msgtype in TOPICS.items():
                 if topic != '/keypoints' or detector is not None:
                     bag.add_topic(topic, msgtype)
             for k, t, bgr in read_frames(cap, fps, max_frames):
+                if stop:
+                    break
                 height, width = bgr.shape[:2]
                 if info is None:
                     camera = camera or pinhole_from_fov(width, height, fov_deg)
@@ -304,9 +322,15 @@ def _write(cap, out: Path, storage, fps, camera, fov_deg, detector, max_frames, 
                 last_t = t
                 bar.update(1)
     finally:
+        for sig, old in handlers.items():
+            signal.signal(sig, old)
         bar.close()
         if detector is not None:
             detector.close()
+    if stop:
+        raise VideoBagInterrupted(f'interrupted ({signal.Signals(stop[0]).name}): {out} holds the first {n} frames, '
+                                  'each complete (image, camera_info' + (', keypoints)' if detector is not None else ')'),
+                                  n, 128 + int(stop[0]))
     if n == 0:
         import shutil
         shutil.rmtree(out, ignore_errors=True)

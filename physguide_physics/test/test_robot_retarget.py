@@ -119,7 +119,7 @@ def test_standing_pose_on_g1():
 def test_walking_clip_on_g1_keeps_limits_and_planted_feet(tmp_path_factory):
     from physguide_physics.dataset import build, load_clip
     from physguide_physics.datadir import default_mocap_dir
-    from physguide_physics.robot.retarget import body_from_json
+    from physguide_physics.body import body_from_json
     mocap = default_mocap_dir()
     if mocap is None:
         pytest.skip('no motion capture data found (set PHYSGUIDE_DATA)')

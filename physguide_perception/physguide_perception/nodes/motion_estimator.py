@@ -146,8 +146,8 @@ class MotionEstimatorNode(Node):
                                                                 'camera_info, then get status no_camera_info', **ro))
         gp = lambda n: self.get_parameter(n).value  # noqa: E731
         from physguide_physics.humanoid import build_humanoid
-        from physguide_physics.nodes.tracker_node import _load_body
-        self.humanoid = build_humanoid(_load_body(gp('body'), float(gp('height')), 0.0))
+        from physguide_physics.body import load_body
+        self.humanoid = build_humanoid(load_body(gp('body'), float(gp('height')), 0.0))
         self.models = MotionModels(gp('models') or DEFAULT_MODELS)
         self.cfg = EstimatorConfig(window=int(gp('window')), stride=int(gp('stride')),
                                    lookahead=int(gp('lookahead')), physics=bool(gp('physics')),

@@ -31,7 +31,8 @@ from physguide_msgs.msg import ContactArray, TrackingStatus
 
 from ..conversions import foot_contacts, joint_state, pose_to_qpos, root_pose, stamp_ns
 from ..humanoid import BodyDims, build_humanoid
-from ..robot.retarget import RetargetConfig, RobotRetargeter, body_from_json
+from ..body import body_from_json
+from ..robot.retarget import RetargetConfig, RobotRetargeter
 from ..robot.safety import SafetyConfig
 from ..robot.stream import FrameAssembler, StreamRetargeter
 

@@ -6,7 +6,9 @@ published: ``joint_states`` (sensor_msgs/JointState, URDF joint names), ``contac
 (physguide_msgs/ContactArray), ``tracking_status`` (physguide_msgs/TrackingStatus), ``markers``
 (visualization_msgs/MarkerArray), ``root_pose`` (geometry_msgs/PoseStamped, the pelvis in the
 world, which joint_states does not carry) and, when tf2_ros is importable, the world -> pelvis
-transform. ``robot_description`` (std_msgs/String, latched) carries the URDF.
+transform. ``robot_description`` (std_msgs/String, latched) carries the URDF and ``body``
+(std_msgs/String, latched) the body as JSON (the format of ``bodies/<id>.json``), so that a
+recorded run carries the body it was made with (``physguide export`` reads it).
 Service ``reset`` (std_srvs/Trigger) forgets the committed state.
 """
 
@@ -30,17 +32,10 @@ from physguide_msgs.msg import ContactArray, TrackingStatus
 from physguide_msgs.srv import TrackMotion
 
 from ..conversions import contact_array, joint_state, reference_from_request, root_pose, skeleton_markers
-from ..humanoid import BodyDims, build_humanoid
+from ..body import body_to_json, load_body
+from ..humanoid import build_humanoid
 from ..skeleton import JOINTS
 from ..tracker import Tracker, TrackerConfig
-
-
-def _load_body(path: str, height: float, mass: float) -> BodyDims:
-    if not path:
-        return BodyDims.standard(height, mass if mass > 0 else None)
-    data = json.loads(Path(path).read_text())
-    return BodyDims(float(data['height']), float(data['mass']),
-                    {k: np.asarray(v, float) for k, v in data['offsets'].items()})
 
 
 class TrackerNode(Node):
@@ -70,7 +65,7 @@ class TrackerNode(Node):
         d('publish_tf', True, ParameterDescriptor(description='publish world -> pelvis on /tf when tf2_ros '
                                                               'is installed'))
         gp = self.get_parameter
-        dims = _load_body(gp('body').value, float(gp('height').value), float(gp('mass').value))
+        dims = load_body(gp('body').value, float(gp('height').value), float(gp('mass').value))
         self.humanoid = build_humanoid(dims)
         cfg = TrackerConfig(fps=float(gp('fps').value), substeps=int(gp('substeps').value),
                             residual_force=float(gp('residual_force').value),
@@ -84,6 +79,7 @@ class TrackerNode(Node):
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_publisher(String, 'robot_description', latched).publish(String(data=self.humanoid.urdf))
+        self.create_publisher(String, 'body', latched).publish(String(data=body_to_json(dims)))
         self._joints = self.create_publisher(JointState, 'joint_states', 100)
         self._contacts = self.create_publisher(ContactArray, 'contacts', 100)
         self._status = self.create_publisher(TrackingStatus, 'tracking_status', 100)

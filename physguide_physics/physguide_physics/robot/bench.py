@@ -28,7 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from .mapping import SHIPPED
-from .retarget import RetargetConfig, RobotRetargeter, body_from_json
+from ..body import body_from_json
+from .retarget import RetargetConfig, RobotRetargeter
 from .safety import HumanLowPass, SafetyConfig, SafetyFilter
 
 

@@ -44,14 +44,6 @@ HUMAN_BODIES = {'pelvis': 'pelvis', 'torso': 'spine3', 'head': 'head', 'left_foo
 EFFECTORS = ('left_foot', 'right_foot', 'left_hand', 'right_hand')
 
 
-def body_from_json(path: str | Path) -> BodyDims:
-    """The body dimensions of a ``bodies/<id>.json`` written by ``physguide data build``."""
-    import json
-    data = json.loads(Path(path).read_text())
-    return BodyDims(float(data['height']), float(data['mass']),
-                    {k: np.asarray(v, float) for k, v in data['offsets'].items()})
-
-
 @dataclass(frozen=True)
 class RetargetConfig:
     """Settings of :class:`RobotRetargeter` (the robot-specific ones are in the mapping)."""
