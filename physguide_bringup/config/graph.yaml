@@ -4,7 +4,7 @@
 #
 # graph.nodes lists the nodes; each node's parameters are in the usual
 # <node name>: ros__parameters: block below. Override a value from the command
-# line with `physguide run -c graph.yaml -p keypoints_check.min_keypoints=8`.
+# line with `physguide run -c graph.yaml -p keypoints_check.min_keypoints=10`.
 graph:
   name: physguide
   namespace: ""
@@ -22,8 +22,8 @@ graph:
 
 keypoints_check:
   ros__parameters:
-    min_confidence: 0.3     # a keypoint counts as seen at or above this confidence
-    min_keypoints: 6        # fewer seen keypoints: status low_confidence
+    min_confidence: 0.05    # the detection rule, the estimator's too: a keypoint counts as seen at
+    min_keypoints: 8        # or above min_confidence; fewer than min_keypoints seen: low_confidence
     reliable: true          # false for best-effort (sensor-data) keypoint publishers
     qos_depth: 100
 

@@ -24,8 +24,8 @@ graph:
 
 keypoints_check:
   ros__parameters:
-    min_confidence: 0.3
-    min_keypoints: 6
+    min_confidence: 0.05    # the detection rule, the estimator's too: a keypoint counts as seen at
+    min_keypoints: 8        # or above min_confidence; fewer than min_keypoints seen: low_confidence
     reliable: true
     qos_depth: 100
 

@@ -19,6 +19,8 @@ from typing import Callable
 
 import yaml
 
+from physguide_physics.nodes.params import check_parameters, parameter_error
+
 from .graph import GraphConfig
 from .registry import load_class, lookup
 
@@ -76,12 +78,13 @@ def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
                 overrides = [Parameter(k, value=v) for k, v in entry.parameters.items()]
                 cli = ['--ros-args', *_remap_args(graph, entry.name)] if entry.remappings else None
                 try:
-                    node = cls(node_name=entry.name, namespace=graph.namespace or None,
-                               parameter_overrides=overrides, cli_args=cli)
+                    nodes.append(cls(node_name=entry.name, namespace=graph.namespace or None,
+                                     parameter_overrides=overrides, cli_args=cli))
+                    check_parameters(nodes[-1])
                 except Exception as err:  # noqa: BLE001 - report which node, then stop cleanly
-                    _log(f'node {entry.name!r} ({entry.executable}) failed to start: {err}')
-                    return EXIT_NODE_FAILED
-                nodes.append(node)
+                    bad = parameter_error(err)
+                    _log(f'node {entry.name!r} ({entry.executable}) failed to start: {bad or err}')
+                    return EXIT_BAD_CONFIG if bad else EXIT_NODE_FAILED
                 _log(f'started {entry.name} ({entry.executable})')
             executor = MultiThreadedExecutor(num_threads=threads)
             for node in nodes:
@@ -165,7 +168,8 @@ def run_processes(graph: GraphConfig, popen: Callable = subprocess.Popen) -> int
                     if rc != 0:
                         _log(f'node {name!r} ({graph.node(name).executable}) exited with code {rc}; '
                              'stopping the graph')
-                        code = EXIT_NODE_FAILED
+                        # 2: the node refused its parameters (a bad graph file or -p); else it failed
+                        code = EXIT_BAD_CONFIG if rc == EXIT_BAD_CONFIG else EXIT_NODE_FAILED
                         break
                     _log(f'node {name!r} finished')
                 if code != EXIT_OK:

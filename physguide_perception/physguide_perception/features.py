@@ -27,10 +27,11 @@ import numpy as np
 
 from physguide_physics.synth import Camera
 
+from .keypoints import MIN_CONFIDENCE
+
 FEATURE_DIM = 56
 #: Index of the usable-detection flag.
 VALID = 54
-MIN_CONFIDENCE = 0.05
 MIN_KEYPOINTS = 4
 
 

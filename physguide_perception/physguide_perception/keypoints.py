@@ -58,12 +58,19 @@ def to_coco17(layout: str, keypoints: np.ndarray) -> np.ndarray:
     return kp[list(_TO_COCO17[layout][1])].copy()
 
 
+#: The detection rule, one for the keypoints_check node and the estimator (which was trained and
+#: evaluated with it): a keypoint counts as seen at or above MIN_CONFIDENCE, and a detection with
+#: fewer than MIN_KEYPOINTS seen keypoints is not used (status ``low_confidence``).
+MIN_CONFIDENCE = 0.05
+MIN_KEYPOINTS = 8
+
+
 @dataclass(frozen=True)
 class CheckConfig:
-    """Thresholds of :func:`check_frame`."""
+    """Thresholds of :func:`check_frame` (defaults: the detection rule above)."""
 
-    min_confidence: float = 0.3   #: a keypoint counts as seen at or above this confidence
-    min_keypoints: int = 6        #: fewer seen keypoints than this: reason ``low_confidence``
+    min_confidence: float = MIN_CONFIDENCE   #: a keypoint counts as seen at or above this confidence
+    min_keypoints: int = MIN_KEYPOINTS       #: fewer seen keypoints than this: reason ``low_confidence``
     margin: float = 0.5           #: keypoints further outside the image than this fraction of its size are dropped
 
 

@@ -32,6 +32,7 @@ from physguide_physics.synth import Camera
 
 from .diffusion import MotionScheduler
 from .features import VALID, observation_features
+from .keypoints import MIN_KEYPOINTS
 from .guidance import GRAD_DIM, condition, reprojection_gradient
 from .motion import SCALE, Kinematics, MotionCodec
 from .runtime import MotionModels
@@ -164,7 +165,7 @@ class EstimatorConfig:
     history: bool = True      #: smooth across the window's committed frames (their kinematic poses), not
                               #: only within the new estimate, so that consecutive estimates join
     min_frames: int = 8       #: frames a new track needs before its first estimate (at most window)
-    min_keypoints: int = 8    #: keypoints (of 17) a detection needs to count; fewer (a person mostly out of
+    min_keypoints: int = MIN_KEYPOINTS  #: keypoints (of 17) a detection needs to count; fewer (a person mostly out of
                               #: view) is filled in like a missing detection, and the track ends after max_gap
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
 

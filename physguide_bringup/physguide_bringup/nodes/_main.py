@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+from physguide_physics.nodes.params import EXIT_BAD_PARAMETER, check_parameters, parameter_error
+
 
 def run_standalone(node_cls, args=None, label: str | None = None, **node_kwargs) -> int:
     """Spin one node until Ctrl-C / SIGTERM, or until it sets ``node.finished``.
@@ -19,10 +21,12 @@ def run_standalone(node_cls, args=None, label: str | None = None, **node_kwargs)
         with rclpy.init(args=args):
             try:
                 node = node_cls(**node_kwargs)
+                check_parameters(node)
             except Exception as err:  # noqa: BLE001 - report any start-up failure in one line
                 prefix = label or f'{node_cls.__name__}: failed to start'
-                print(f'{prefix}: {err}', file=sys.stderr, flush=True)
-                return 1
+                bad = parameter_error(err)
+                print(f'{prefix}: {bad or err}', file=sys.stderr, flush=True)
+                return EXIT_BAD_PARAMETER if bad else 1
             executor = SingleThreadedExecutor()
             executor.add_node(node)
             finished = getattr(node, 'finished', None)

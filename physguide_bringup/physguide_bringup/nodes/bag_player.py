@@ -12,6 +12,7 @@ import time
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
+from physguide_physics.nodes.params import CheckedParameters
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
@@ -20,7 +21,7 @@ from ..msgtypes import message_class
 from ._main import run_standalone
 
 
-class BagPlayerNode(Node):
+class BagPlayerNode(CheckedParameters, Node):
     """Plays one bag; sets :attr:`finished` when done (never, with ``loop``)."""
 
     def __init__(self, *, node_name: str = 'bag_player', **kwargs):

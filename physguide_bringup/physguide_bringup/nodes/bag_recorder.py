@@ -14,6 +14,7 @@ import threading
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from physguide_physics.nodes.params import CheckedParameters
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..bagio import STORAGES, BagError, BagWriter
@@ -21,7 +22,7 @@ from ..msgtypes import message_class
 from ._main import run_standalone
 
 
-class BagRecorderNode(Node):
+class BagRecorderNode(CheckedParameters, Node):
     """Records the ``topics`` parameter's topics into the ``output`` bag until destroyed."""
 
     def __init__(self, *, node_name: str = 'bag_recorder', **kwargs):

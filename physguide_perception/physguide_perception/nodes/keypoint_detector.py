@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
+from physguide_physics.nodes.params import CheckedParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -40,7 +41,7 @@ from ..detector import DETECTORS, DetectorError, ImageError, make_detector
 _UNIT = [FloatingPointRange(from_value=0.0, to_value=1.0)]
 
 
-class KeypointDetectorNode(Node):
+class KeypointDetectorNode(CheckedParameters, Node):
 
     def __init__(self, *, node_name: str = 'keypoint_detector', **kwargs):
         super().__init__(node_name, **kwargs)

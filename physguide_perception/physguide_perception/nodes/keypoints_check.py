@@ -13,6 +13,7 @@ from __future__ import annotations
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
+from physguide_physics.nodes.params import CheckedParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from physguide_msgs.msg import Keypoints2D, TrackingStatus
@@ -21,15 +22,16 @@ from ..conversions import coco17_to_keypoints_msg, keypoints_msg_to_arrays
 from ..keypoints import CheckConfig, check_frame
 
 
-class KeypointsCheckNode(Node):
+class KeypointsCheckNode(CheckedParameters, Node):
 
     def __init__(self, *, node_name: str = 'keypoints_check', **kwargs):
         super().__init__(node_name, **kwargs)
         d = self.declare_parameter
-        d('min_confidence', 0.3, ParameterDescriptor(
+        rule = CheckConfig()                       # the detection rule the estimator applies too
+        d('min_confidence', rule.min_confidence, ParameterDescriptor(
             description='a keypoint counts as seen at or above this confidence',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)]))
-        d('min_keypoints', 6, ParameterDescriptor(
+        d('min_keypoints', rule.min_keypoints, ParameterDescriptor(
             description='frames with fewer seen keypoints are reported as low_confidence',
             integer_range=[IntegerRange(from_value=1, to_value=17)]))
         d('reliable', True, ParameterDescriptor(

@@ -32,6 +32,7 @@ import time
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
+from physguide_physics.nodes.params import CheckedParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import CameraInfo
@@ -93,7 +94,7 @@ class ServiceTracker:
             self.node.get_logger().warning(f'tracker reset failed: {err}')
 
 
-class MotionEstimatorNode(Node):
+class MotionEstimatorNode(CheckedParameters, Node):
 
     def __init__(self, *, node_name: str = 'motion_estimator', **kwargs):
         super().__init__(node_name, **kwargs)
@@ -108,9 +109,12 @@ class MotionEstimatorNode(Node):
         d('height', 1.75, ParameterDescriptor(description='standing height (m) of the standard body',
                                              floating_point_range=[FloatingPointRange(from_value=0.5, to_value=2.6)],
                                              **ro))
-        d('window', e.window, ParameterDescriptor(description='frames per estimate (H)', **ro))
-        d('stride', e.stride, ParameterDescriptor(description='new frames between estimates', **ro))
-        d('lookahead', e.lookahead, ParameterDescriptor(description='newest frames kept uncommitted', **ro))
+        d('window', e.window, ParameterDescriptor(description='frames per estimate (H)',
+                                                  integer_range=[IntegerRange(from_value=2, to_value=256)], **ro))
+        d('stride', e.stride, ParameterDescriptor(description='new frames between estimates',
+                                                  integer_range=[IntegerRange(from_value=1, to_value=256)], **ro))
+        d('lookahead', e.lookahead, ParameterDescriptor(description='newest frames kept uncommitted',
+                                                        integer_range=[IntegerRange(from_value=0, to_value=256)], **ro))
         d('min_frames', e.min_frames, ParameterDescriptor(description='frames a new track needs before its first '
                                                                   'estimate (fewer frames than the window; at most window)', **ro))
         d('min_keypoints', e.min_keypoints,

@@ -21,6 +21,7 @@ import time
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
+from .params import CheckedParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped
@@ -42,7 +43,7 @@ def _stamp(ns: int):
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-class RobotRetargeterNode(Node):
+class RobotRetargeterNode(CheckedParameters, Node):
 
     def __init__(self, *, node_name: str = 'robot_retargeter', **kwargs):
         super().__init__(node_name, **kwargs)

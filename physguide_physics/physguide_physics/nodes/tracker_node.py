@@ -19,8 +19,9 @@ import threading
 from pathlib import Path
 
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
+from .params import CheckedParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from geometry_msgs.msg import PoseStamped
 from visualization_msgs.msg import MarkerArray
@@ -38,7 +39,7 @@ from ..skeleton import JOINTS
 from ..tracker import Tracker, TrackerConfig
 
 
-class TrackerNode(Node):
+class TrackerNode(CheckedParameters, Node):
 
     def __init__(self, *, node_name: str = 'physics_tracker', **kwargs):
         super().__init__(node_name, **kwargs)
@@ -52,8 +53,11 @@ class TrackerNode(Node):
                                              **ro))
         d('mass', 0.0, ParameterDescriptor(description='body mass (kg); 0: from height at BMI 22', **ro))
         defaults = TrackerConfig()
-        d('fps', defaults.fps, ParameterDescriptor(description='reference frame rate (Hz)', **ro))
-        d('substeps', defaults.substeps, ParameterDescriptor(description='MuJoCo steps per frame', **ro))
+        d('fps', defaults.fps, ParameterDescriptor(description='reference frame rate (Hz)', floating_point_range=[
+            FloatingPointRange(from_value=1.0, to_value=1000.0)], **ro))
+        d('substeps', defaults.substeps, ParameterDescriptor(description='MuJoCo steps per frame (at least 1)',
+                                                             integer_range=[IntegerRange(from_value=1, to_value=1000)],
+                                                             **ro))
         d('residual_force', defaults.residual_force, ParameterDescriptor(
             description='bound of the residual root force, times body weight (< 1: cannot float)', **ro))
         d('residual_torque', defaults.residual_torque, ParameterDescriptor(

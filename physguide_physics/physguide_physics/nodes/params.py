@@ -1,0 +1,69 @@
+"""Parameters checked where they are given, for every physguide node (ROS glue, no algorithm).
+
+* :class:`CheckedParameters` (a mixin before ``rclpy.node.Node``) accepts an integer for a
+  parameter declared with a float default (``-p physics_tracker.fps=60``, ``height: 2`` in a YAML);
+* :func:`check_parameters` raises :class:`ParameterError` for parameters that were given but
+  that the node does not declare (a typo such as ``strde``), naming the closest declared name;
+* :func:`parameter_error` turns rclpy's refusals (a value outside the declared range, a value of
+  the wrong type) into a :class:`ParameterError` with the range or the expected type.
+
+The node executables and the graph runner exit with code 2 on a ParameterError (a bad graph file
+or command line), like the runner does for a malformed graph YAML.
+"""
+
+from __future__ import annotations
+
+import difflib
+
+EXIT_BAD_PARAMETER = 2
+
+
+class ParameterError(ValueError):
+    """A parameter given to a node that it does not declare, or a value it refuses."""
+
+
+class CheckedParameters:
+    """Mixin for rclpy nodes: an int override is taken as a float where the default is a float."""
+
+    def declare_parameter(self, name, value=None, descriptor=None, ignore_override=False):
+        from rclpy.parameter import Parameter
+        overrides = getattr(self, '_parameter_overrides', {})
+        given = overrides.get(name)
+        if (given is not None and isinstance(value, float) and not isinstance(value, bool)
+                and given.type_ == Parameter.Type.INTEGER):
+            overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(given.value))
+        if descriptor is None:
+            return super().declare_parameter(name, value, ignore_override=ignore_override)
+        return super().declare_parameter(name, value, descriptor, ignore_override)
+
+
+def unknown_parameters(node) -> list[str]:
+    """'name (did you mean ...?)' for each parameter given to ``node`` that it does not declare."""
+    given = set(getattr(node, '_parameter_overrides', {}))
+    declared = {p for p in node._parameters}
+    out = []
+    for name in sorted(given - declared):
+        close = difflib.get_close_matches(name, sorted(declared - {'use_sim_time'}), n=1, cutoff=0.5)
+        out.append(f"{name!r}" + (f" (did you mean {close[0]!r}?)" if close else ''))
+    return out
+
+
+def check_parameters(node) -> None:
+    """ParameterError naming the parameters ``node`` was given but does not declare."""
+    unknown = unknown_parameters(node)
+    if unknown:
+        known = ', '.join(sorted(p for p in node._parameters if p != 'use_sim_time'))
+        raise ParameterError(f'node {node.get_name()!r} has no parameter {", ".join(unknown)}; its parameters: '
+                             f'{known}')
+
+
+def parameter_error(err: Exception) -> ParameterError | None:
+    """A ParameterError for rclpy's refusal of a given value, else None."""
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+    if isinstance(err, ParameterError):
+        return err
+    if isinstance(err, InvalidParameterValueException):
+        return ParameterError(f'bad value: {err}'.replace('Reason: ', ''))
+    if isinstance(err, InvalidParameterTypeException):
+        return ParameterError(f'bad type: {err}')
+    return None

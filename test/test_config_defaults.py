@@ -1,0 +1,49 @@
+"""One source of truth for the live defaults: the parameters listed in the shipped live graph
+YAMLs are the nodes' declared defaults (the YAMLs mirror them, as the README says)."""
+
+import pytest
+import yaml
+
+from helpers import CONFIG
+
+from physguide_bringup.registry import load_class, lookup
+from physguide_physics.datadir import default_data_dir
+
+LIVE = ['graph.yaml', 'robot.yaml', 'camera.yaml']
+
+
+def _declared(executable: str) -> dict:
+    import rclpy
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = load_class(lookup(executable))(node_name=f'defaults_{executable}', context=context)
+        try:
+            return {name: p.value for name, p in node._parameters.items()}
+        finally:
+            node.destroy_node()
+    finally:
+        context.try_shutdown()
+
+
+@pytest.mark.parametrize('config', LIVE)
+def test_live_graph_yaml_mirrors_the_declared_defaults(config):
+    cfg = yaml.safe_load((CONFIG / config).read_text())
+    checked = 0
+    for entry in cfg['graph']['nodes']:
+        params = (cfg.get(entry['name']) or {}).get('ros__parameters', {})
+        if not params:
+            continue
+        if entry['executable'] == 'robot_retargeter' and (default_data_dir() is None
+                                                          or not (default_data_dir() / 'robots').is_dir()):
+            continue
+        declared = _declared(entry['executable'])
+        for name, value in params.items():
+            assert name in declared, f'{config}: {entry["name"]}.{name} is not a parameter of the node'
+            want = declared[name]
+            if isinstance(want, float):
+                assert float(value) == pytest.approx(want), f'{config}: {entry["name"]}.{name}'
+            else:
+                assert value == want, f'{config}: {entry["name"]}.{name} = {value!r}, the node declares {want!r}'
+            checked += 1
+    assert checked > 5
