@@ -5,23 +5,33 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export FASTDDS_DEFAULT_PROFILES_FILE ?= $(CURDIR)/physguide_bringup/config/fastdds_localhost.xml
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
-.PHONY: setup demo test bench clean help
+.PHONY: setup setup-train demo test train bench clean help
 
 help:
 	@echo "make setup   create .venv with ROS 2 Kilted wheels and pinned deps, build physguide_msgs"
 	@echo "make demo    run the main job on the embedded sample input (writes build/demo/)"
 	@echo "make test    run every test (unit, DDS integration, bag round trips, launch tests where installed)"
+	@echo "make train   train the shipped models on build/data (physguide data build first) and export them"
 	@echo "make bench   run the benchmarks and write build/bench/*.json"
 	@echo "make clean   remove build/ (keeps .venv)"
 
 setup:
 	@bash tools/setup.sh
 
+# the training extras (torch, onnx) on top: for training, export and the tests that train
+setup-train:
+	@PHYSGUIDE_TRAIN=1 bash tools/setup.sh
+
 demo: setup
 	$(PY) -m physguide_bringup.cli demo --out build/demo
 
+train: setup-train
+	$(PY) -m physguide_bringup.cli train encoder
+	$(PY) -m physguide_bringup.cli train denoiser
+	$(PY) -m physguide_bringup.cli train export
+
 # pytest exits 5 when it collects no tests: that is a failure here.
-test: setup
+test: setup-train
 	@$(PY) -m pytest; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 

@@ -55,15 +55,41 @@ fi
 PY="$VENV/bin/python"
 
 # --- step 2: pinned wheels ---------------------------------------------------
-h_req="$(hash_of "$REQ")"
+MP_REQ="$ROOT/requirements/mediapipe.txt"
+TRAIN_REQ="$ROOT/requirements/train.txt"
+h_req="$(hash_of "$REQ" "$MP_REQ")"
 if stamp_ok requirements "$h_req"; then
   say "dependencies up to date"
 else
   say "installing pinned dependencies from requirements/pip-mode.txt (first time: a few minutes)"
   "$PY" -m pip install --disable-pip-version-check -r "$REQ" > "$LOGDIR/pip.log" 2>&1 \
     || fail "pip install" "$LOGDIR/pip.log" "pip could not install the pinned dependencies."
+  # MediaPipe without its declared dependencies (they would bring the desktop OpenCV and jax)
+  "$PY" -m pip install --disable-pip-version-check --no-deps -r "$MP_REQ" >> "$LOGDIR/pip.log" 2>&1 \
+    || fail "pip install" "$LOGDIR/pip.log" "pip could not install MediaPipe (requirements/mediapipe.txt)."
   stamp_set requirements "$h_req"
   rm -f "$STAMPS/msgs"   # the ROS prefix changed: rebuild the interfaces
+fi
+# a venv of an older set-up may hold the desktop OpenCV (it needs libGL, X11, glib): the
+# headless build replaces it (both install the cv2 package, so it is reinstalled)
+if "$PY" -m pip show opencv-contrib-python >/dev/null 2>&1; then
+  say "replacing the desktop OpenCV of an older set-up by the headless build"
+  headless="$(grep -E '^opencv-contrib-python-headless==' "$REQ")"
+  { "$PY" -m pip uninstall -y opencv-contrib-python jax jaxlib sounddevice sentencepiece \
+    && "$PY" -m pip install --disable-pip-version-check --force-reinstall --no-deps "$headless"; } \
+    >> "$LOGDIR/pip.log" 2>&1 || fail "pip install" "$LOGDIR/pip.log" "could not replace the desktop OpenCV."
+fi
+# training extras (torch, onnx) only when asked: make train, make test, physguide train
+if [[ "${PHYSGUIDE_TRAIN:-0}" == "1" ]]; then
+  h_train="$(hash_of "$TRAIN_REQ")"
+  if stamp_ok train "$h_train"; then
+    say "training extras up to date"
+  else
+    say "installing the training extras from requirements/train.txt (torch, onnx)"
+    "$PY" -m pip install --disable-pip-version-check -r "$TRAIN_REQ" > "$LOGDIR/pip-train.log" 2>&1 \
+      || fail "pip install (training)" "$LOGDIR/pip-train.log" "pip could not install the training extras."
+    stamp_set train "$h_train"
+  fi
 fi
 
 # --- step 3: physguide_msgs with cmake against the venv ----------------------

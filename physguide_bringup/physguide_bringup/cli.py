@@ -273,7 +273,29 @@ def _data_or_error(path: str, command: str):
     return None
 
 
+def _training_extras(command: str) -> int | None:
+    """torch and onnx, installed from requirements/train.txt on first use; None when present,
+    else the exit code (with one line saying what to do)."""
+    import importlib.util
+    import subprocess
+    if all(importlib.util.find_spec(m) is not None for m in ('torch', 'onnx')):
+        return None
+    req = Path(__file__).resolve().parents[2] / 'requirements' / 'train.txt'
+    if not req.is_file():
+        return _err(command, 'training needs torch and onnx (not needed to run the graph): pip install '
+                    'torch==2.13.0 onnx==1.17.0')
+    print(f'{command}: installing the training extras first (torch, onnx from {req})', file=sys.stderr, flush=True)
+    res = subprocess.run([sys.executable, '-m', 'pip', 'install', '--disable-pip-version-check', '-r', str(req)])
+    if res.returncode != 0:
+        return _err(command, f'could not install the training extras (pip install -r {req} failed)')
+    importlib.invalidate_caches()
+    return None
+
+
 def cmd_train_encoder(args) -> int:
+    missing = _training_extras('physguide train encoder')
+    if missing is not None:
+        return missing
     from physguide_perception.training import EncoderTrainConfig, TrainingError, train_encoder
     bad = _data_or_error(args.data, 'physguide train encoder')
     if bad is not None:
@@ -293,6 +315,9 @@ def cmd_train_encoder(args) -> int:
 
 
 def cmd_train_denoiser(args) -> int:
+    missing = _training_extras('physguide train denoiser')
+    if missing is not None:
+        return missing
     from physguide_perception.training import DenoiserTrainConfig, TrainingError, train_denoiser
     bad = _data_or_error(args.data, 'physguide train denoiser')
     if bad is not None:
@@ -313,6 +338,9 @@ def cmd_train_denoiser(args) -> int:
 
 
 def cmd_train_export(args) -> int:
+    missing = _training_extras('physguide train export')
+    if missing is not None:
+        return missing
     from physguide_perception.export import export, parity
     from physguide_perception.training import TrainingError
     try:
