@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from physguide_physics.synth import Camera
+from physguide_physics.camera import Camera
 
 from .keypoints import MIN_CONFIDENCE
 

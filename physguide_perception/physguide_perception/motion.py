@@ -20,7 +20,7 @@ matrix as intrinsic x-y-z angles (each body's hinges are about its own x, y, z a
 order, some of them mirrored or absent); of the two solutions of a three-hinge body, the one
 nearer its joint ranges wins; angles are clipped to the ranges.
 
-:class:`physguide_physics.synth.Camera` is the camera (pinhole, pose in the world: z up, floor
+:class:`physguide_physics.camera.Camera` is the camera (pinhole, pose in the world: z up, floor
 at z = 0); :func:`camera_from_info` builds one from CameraInfo fields and a pose, and
 :func:`camera_pose_from_parameters` gives the pose from a height, pitch and roll.
 """
@@ -34,7 +34,7 @@ import numpy as np
 from physguide_physics.humanoid import COCO17_SITES, Humanoid, hinges_of, tree_order
 from physguide_physics.rotations import matrix_to_6d, matrix_to_quat, quat_to_matrix, sixd_to_matrix
 from physguide_physics.skeleton import JOINTS
-from physguide_physics.synth import Camera
+from physguide_physics.camera import Camera
 
 #: Reference height of body scale 1.
 REFERENCE_HEIGHT = 1.75

@@ -28,7 +28,7 @@ from typing import Protocol
 import numpy as np
 
 from physguide_physics.humanoid import Humanoid
-from physguide_physics.synth import Camera
+from physguide_physics.camera import Camera
 
 from .diffusion import MotionScheduler
 from .features import VALID, observation_features

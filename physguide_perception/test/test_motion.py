@@ -5,7 +5,8 @@ import pytest
 
 from physguide_physics.humanoid import BodyDims, build_humanoid
 from physguide_physics.rotations import sixd_to_matrix
-from physguide_physics.synth import CameraSampler, look_at, Camera
+from physguide_physics.camera import Camera, look_at
+from physguide_physics.synth import CameraSampler
 from physguide_perception.features import FEATURE_DIM, VALID, observation_features
 from physguide_perception.guidance import CONDITION_DIM, PRIOR, condition, reprojection_gradient
 from physguide_perception.motion import (MOTION_DIM, Kinematics, MotionCodec, MotionError, body_tree,

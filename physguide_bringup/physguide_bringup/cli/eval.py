@@ -1,0 +1,95 @@
+"""``physguide eval``: the ablation on held-out clips."""
+
+from __future__ import annotations
+
+import sys
+
+from .common import error, write_json, log_skip, data_or_error
+
+
+def cmd_eval(args) -> int:
+    from dataclasses import replace
+
+    from physguide_perception.evaluate import ablation_rows, evaluate, format_table
+    from physguide_perception.sampling import EstimatorConfig
+    try:
+        base = replace(EstimatorConfig(), **{k: v for k, v in (('stride', args.stride), ('lookahead', args.lookahead),
+                                                                ('min_frames', args.min_frames),
+                                                                ('min_keypoints', args.min_keypoints),
+                                                                ('smooth', args.smooth),
+                                                                ('smooth_root', args.smooth_root)) if v is not None})
+        base.validate()
+    except ValueError as err:
+        return error('physguide eval', str(err))
+    data = args.data
+    if args.mocap:
+        from physguide_physics.dataset import build
+        from physguide_physics.mocap.clip import MocapError
+        data = args.work
+        try:
+            built = build(args.mocap, data, progress=not args.no_progress, log=log_skip)
+        except (MocapError, OSError, ValueError) as err:
+            return error('physguide eval', f'{args.mocap}: {err}')
+        if not built['clips']:
+            return error('physguide eval', f'{args.mocap}: no clip could be built: all {len(built["failed"])} '
+                        'files failed (reasons above)')
+        if built['failed']:
+            print(f'physguide eval: {len(built["failed"])} of {len(built["failed"]) + len(built["clips"])} files '
+                  'skipped (reasons above)', file=sys.stderr)
+        split = 'all'
+    else:
+        split = args.split
+        bad = data_or_error(data, 'physguide eval')
+        if bad is not None:
+            return bad
+    rows = ablation_rows(args.best_s, base)
+    if args.rows:
+        rows = [r for r in rows if any(k in r.name for k in args.rows)]
+    try:
+        report = evaluate(data, split, rows, seed=args.seed, models_dir=args.models, workers=args.workers,
+                          clips=args.clips, progress=not args.no_progress, plots=args.plots)
+    except ValueError as err:
+        return error('physguide eval', str(err))
+    print(format_table(report))
+    if args.plots:
+        print(f'plots: {args.plots}/<clip>.png')
+    if args.json:
+        write_json(args.json, report, 'wrote')
+    return 0
+
+
+def add_arguments(sub) -> None:
+    """Register the eval command(s) on the ``physguide`` subparsers."""
+    ev = sub.add_parser('eval', help='the ablation on held-out clips: accuracy, plausibility, success, speed',
+                        description='Run the streaming estimator on synthetic observations (seeded cameras, '
+                                    'detector-error model) of the clips of --split, or of any folder of BVH / '
+                                    'ASF-AMC files (--mocap), for each ablation row: encoder sample; encoder + '
+                                    'tracking as post-processing; denoising without physics; physics-guided '
+                                    'denoising with s = 1, 2, 3, 5 at T = 5; guidance without the gradient '
+                                    'condition; T = 3, 7, 10 at --best-s.',
+                        epilog='JSON keys: split, clips, seed, estimator{window, stride, lookahead}, tracker, '
+                               'seconds, rows[]: row, frames, frames_with_pose, frames_without_pose (out of view; '
+                               'left out of every metric), mpjpe (pelvis-aligned), '
+                               'pa_mpjpe, root_error, e_s, sigma_s, accel_error, foot_skating, penetration, '
+                               'floating (mm; e_s and skating mm/frame, accel mm/frame^2), success (0-1, NaN '
+                               'without physics), fps, physics, steps, guided, gradient.')
+    ev.add_argument('--split', default='test', choices=('train', 'val', 'test', 'all'), help='default test')
+    ev.add_argument('--data', default='build/data', help='built data set (default build/data)')
+    ev.add_argument('--mocap', help='a folder of BVH / ASF-AMC files to build (into --work) and score instead')
+    ev.add_argument('--work', default='build/eval_data', help='where --mocap is built (default build/eval_data)')
+    ev.add_argument('--models', help='ONNX model folder (default: the shipped models)')
+    ev.add_argument('--json', help='also write the report to this JSON file')
+    ev.add_argument('--plots', help='folder for per-clip plots (foot heights and contacts, joint error)')
+    ev.add_argument('--rows', nargs='+', help='only rows whose name contains one of these')
+    ev.add_argument('--clips', nargs='+', help='only clips whose id contains one of these')
+    ev.add_argument('--best-s', type=int, default=1, help='s for the no-gradient and T rows (default 1)')
+    ev.add_argument('--stride', type=int, help='estimator stride in every row (default: the node\'s, 2)')
+    ev.add_argument('--lookahead', type=int, help='estimator look-ahead in every row (default: the node\'s, 2)')
+    ev.add_argument('--min-frames', type=int, help='frames before the first estimate of a track (default 8)')
+    ev.add_argument('--min-keypoints', type=int, help='keypoints a detection needs to count (default 8)')
+    ev.add_argument('--smooth', type=float, help='smoothing of joint angles, frames (default 2)')
+    ev.add_argument('--smooth-root', type=float, help='smoothing of the root position, frames (default 8)')
+    ev.add_argument('--seed', type=int, default=0, help='seed of cameras, detector errors and sampling (default 0)')
+    ev.add_argument('--workers', type=int, default=2, help='processes (default 2)')
+    ev.add_argument('--no-progress', action='store_true', help='no progress bars')
+    ev.set_defaults(func=cmd_eval)

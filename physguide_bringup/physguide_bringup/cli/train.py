@@ -1,0 +1,129 @@
+"""``physguide train encoder | denoiser | export``: the networks (needs the training extras)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from .common import error, data_or_error, add_group
+
+
+def training_extras(command: str) -> int | None:
+    """torch and onnx, installed from requirements/train.txt on first use; None when present,
+    else the exit code (with one line saying what to do)."""
+    import importlib.util
+    import subprocess
+    if all(importlib.util.find_spec(m) is not None for m in ('torch', 'onnx')):
+        return None
+    req = Path(__file__).resolve().parents[2] / 'requirements' / 'train.txt'
+    if not req.is_file():
+        return error(command, 'training needs torch and onnx (not needed to run the graph): pip install '
+                    'torch==2.13.0 onnx==1.17.0')
+    print(f'{command}: installing the training extras first (torch, onnx from {req})', file=sys.stderr, flush=True)
+    res = subprocess.run([sys.executable, '-m', 'pip', 'install', '--disable-pip-version-check', '-r', str(req)])
+    if res.returncode != 0:
+        return error(command, f'could not install the training extras (pip install -r {req} failed)')
+    importlib.invalidate_caches()
+    return None
+
+
+def cmd_train_encoder(args) -> int:
+    missing = training_extras('physguide train encoder')
+    if missing is not None:
+        return missing
+    from physguide_perception.training import EncoderTrainConfig, TrainingError, train_encoder
+    bad = data_or_error(args.data, 'physguide train encoder')
+    if bad is not None:
+        return bad
+    cfg = EncoderTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips,
+                             window_stride=args.window_stride)
+    try:
+        s = train_encoder(args.data, args.out, cfg, progress=not args.no_progress)
+    except TrainingError as err:
+        return error('physguide train encoder', str(err))
+    f = s['final']
+    print(f'encoder: {s["train_clips"]} clips, {s["train_windows"]} windows of {cfg.window} frames, '
+          f'{cfg.epochs} epochs in {s["seconds"]:.0f} s; loss {s["first"]["train_total"]:.3f} -> '
+          f'{f["train_total"]:.3f}; validation pelvis-aligned joint error {f["val_mpjpe_mm"]:.1f} mm. '
+          f'Wrote {args.out}/encoder.pt, encoder.json, encoder_log.csv, encoder_loss.png')
+    return 0
+
+
+def cmd_train_denoiser(args) -> int:
+    missing = training_extras('physguide train denoiser')
+    if missing is not None:
+        return missing
+    from physguide_perception.training import DenoiserTrainConfig, TrainingError, train_denoiser
+    bad = data_or_error(args.data, 'physguide train denoiser')
+    if bad is not None:
+        return bad
+    cfg = DenoiserTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips,
+                              cache_windows=args.cache_windows, workers=args.workers)
+    try:
+        s = train_denoiser(args.data, args.out, cfg, progress=not args.no_progress)
+    except TrainingError as err:
+        return error('physguide train denoiser', str(err))
+    f = s['final']
+    print(f'denoiser: {s["cache_windows"]} rolled-out windows after epoch {s["rollout_epoch"]} '
+          f'({100 * s["cache_success_rate"]:.1f} % of frames tracked, {s["cache_seconds"]:.0f} s), {cfg.epochs} epochs, {s["seconds"]:.0f} s in all; loss '
+          f'{s["first"]["train_total"]:.3f} -> {f["train_total"]:.3f}; validation joint error '
+          f'{f["val_mpjpe_mm"]:.1f} mm. Wrote {args.out}/denoiser.pt, denoiser.json, denoiser_log.csv, '
+          f'denoiser_loss.png')
+    return 0
+
+
+def cmd_train_export(args) -> int:
+    missing = training_extras('physguide train export')
+    if missing is not None:
+        return missing
+    from physguide_perception.export import export, parity
+    from physguide_perception.training import TrainingError
+    try:
+        meta = export(args.models, args.out)
+        diff = parity(args.models, args.out)
+    except TrainingError as err:
+        return error('physguide train export', str(err))
+    sizes = {k: (Path(args.out) / k).stat().st_size / 1e6 for k in meta['files']}
+    print(f'wrote {args.out}/model.json, ' + ', '.join(f'{k} ({v:.2f} MB)' for k, v in sizes.items()))
+    print('torch vs onnxruntime, max abs difference: ' + ', '.join(f'{k} {v:.2e}' for k, v in diff.items()))
+    return 0 if max(diff.values()) <= 1e-4 else error('physguide train export', 'parity check failed (> 1e-4)')
+
+
+def add_arguments(sub) -> None:
+    """Register the train command(s) on the ``physguide`` subparsers."""
+    tsub = add_group(sub, 'train', 'train the encoder and the denoiser, export them to ONNX',
+                  'Train the latent-Gaussian encoder, then the physics-guided denoiser (the tracker in the loop), '
+                  'on a built data set (physguide data build), and export both to ONNX with a parity check.',
+                  '<train command>')
+    te = tsub.add_parser('encoder', help='train the encoder (GRU over keypoint windows -> Gaussians over motion)',
+                         description='Windows of the training split, observations re-drawn every epoch from random '
+                                     'cameras and the detector-error model; losses: motion, shape, joints, '
+                                     'reprojection, KL. Writes encoder.pt, encoder.json (configs, normalization, '
+                                     'summary), encoder_log.csv and encoder_loss.png to --out.')
+    td = tsub.add_parser('denoiser', help='train the denoiser (needs the encoder in --out)',
+                         description='Trains F(x_t, t, c_t): first on unguided samples (observations re-drawn '
+                                     'every epoch, x_t noised toward the encoder\'s Gaussians); after a third of '
+                                     'the epochs the model rolls the reverse chain out on a cache of windows up to '
+                                     'the guided step, the MuJoCo tracker follows those x_t once, and later epochs '
+                                     'mix these guided samples with unguided ones. Writes denoiser.pt, '
+                                     'denoiser.json, denoiser_log.csv and denoiser_loss.png to --out.')
+    for t, epochs, seed in ((te, 40, 0), (td, 60, 1)):
+        t.add_argument('--data', default='build/data', help='built data set (default build/data)')
+        t.add_argument('--out', '-o', default='build/models', help='checkpoint folder (default build/models)')
+        t.add_argument('--epochs', type=int, default=epochs, help=f'epochs (default {epochs})')
+        t.add_argument('--seed', type=int, default=seed, help=f'seed (default {seed})')
+        t.add_argument('--max-clips', type=int, default=0, help='use at most this many clips (0: all; smoke runs)')
+        t.add_argument('--no-progress', action='store_true', help='no progress bars')
+    te.add_argument('--window-stride', type=int, default=8, help='a training window every this many frames (default 8)')
+    td.add_argument('--cache-windows', type=int, default=6000, help='rolled-out and tracked windows in the cache (default 6000; at most the '
+                                                        'training windows)')
+    td.add_argument('--workers', type=int, default=2, help='processes tracking the cache (default 2)')
+    te.set_defaults(func=cmd_train_encoder)
+    td.set_defaults(func=cmd_train_denoiser)
+    tx = tsub.add_parser('export', help='export both networks to ONNX and check parity with torch',
+                         description='Write encoder.onnx, denoiser.onnx and model.json to --out and compare '
+                                     'torch and onnxruntime outputs on fixed inputs (fails above 1e-4).')
+    tx.add_argument('--models', default='build/models', help='checkpoint folder (default build/models)')
+    tx.add_argument('--out', default='physguide_perception/physguide_perception/models',
+                    help='ONNX folder (default: the package\'s shipped models)')
+    tx.set_defaults(func=cmd_train_export)

@@ -1,0 +1,61 @@
+"""The command line, one module per command group: each registers its commands, every option has
+help text that shows its default, inputs are taken the same way across commands, --version."""
+
+import argparse
+
+import pytest
+
+from helpers import physguide
+
+from physguide_bringup import cli
+
+
+def _commands(module):
+    """(name, parser) of every command (and subcommand) that ``module`` registers."""
+    parser = argparse.ArgumentParser(prog='physguide')
+    parser.register('action', 'parsers', cli.common.SubParsers)
+    sub = parser.add_subparsers()
+    module.add_arguments(sub)
+    out = []
+
+    def walk(name, p):
+        subs = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+        if not subs:
+            out.append((name, p))
+        for s in subs:
+            for child, cp in s.choices.items():
+                walk(f'{name} {child}'.strip(), cp)
+    walk('', parser)
+    return out
+
+
+@pytest.mark.parametrize('module', cli.COMMANDS, ids=lambda m: m.__name__.rsplit('.', 1)[-1])
+def test_every_option_has_help_and_shows_its_default(module):
+    commands = _commands(module)
+    assert commands, f'{module.__name__} registers no command'
+    for name, parser in commands:
+        assert parser.description or parser.format_help(), name
+        text = parser.format_help()
+        for action in parser._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            assert action.help, f'physguide {name}: {action.option_strings or action.dest} has no help'
+            shown = (action.default is None or action.default is False or not action.option_strings
+                     or 'default' in action.help)
+            assert shown or f'(default: {action.default})' in text.replace('\n', ' ').replace('  ', ' '), \
+                f'physguide {name}: {action.option_strings} does not show its default'
+        assert parser.get_default('func') is not None, f'physguide {name} has no command function'
+
+
+def test_version_and_the_same_input_the_same_way(tmp_path):
+    res = physguide('--version')
+    assert res.returncode == 0 and res.stdout.startswith('physguide ')
+    parser = cli.build_parser()
+    a = parser.parse_args(['export', 'run_bag', '--bvh', 'x.bvh'])
+    b = parser.parse_args(['export', '--bag', 'run_bag', '--bvh', 'x.bvh'])     # the older form still works
+    assert a.bag == 'run_bag' and b.bag_option == 'run_bag'
+    assert parser.parse_args(['bag', 'info', 'b']).bag == 'b'
+    assert parser.parse_args(['data', 'synth', 'walk', '-o', 'out']).clip == 'walk'
+    assert parser.parse_args(['data', 'build', '-o', 'd']).out == 'd'
+    missing = physguide('export', '--bvh', str(tmp_path / 'x.bvh'))
+    assert missing.returncode == 2 and 'give the recorded run' in missing.stderr
