@@ -26,6 +26,7 @@ class BagPlayerNode(CheckedParameters, Node):
 
     def __init__(self, *, node_name: str = 'bag_player', **kwargs):
         super().__init__(node_name, **kwargs)
+        self._stopping = threading.Event()      # set when the node is being destroyed
         self.finished = threading.Event()
         self.exit_code = 0
         d = self.declare_parameter
@@ -111,17 +112,23 @@ class BagPlayerNode(CheckedParameters, Node):
             self.get_logger().error(f'playback stopped: {err}')
             self.exit_code = 1
         except Exception as err:  # noqa: BLE001 - a context shut down mid-publish, etc.
-            if self.context.ok() or not isinstance(err, RuntimeError):
+            # a stop (Ctrl-C, the graph ending) while publishing invalidates the publishers: that is
+            # a normal end, not an error
+            if self.context.ok() and not self._stopping.is_set():
                 self.get_logger().error(f'playback stopped: {err!r}')
                 self.exit_code = 1
         finally:
             self.finished.set()
 
+    def destroy_node(self) -> None:
+        self._stopping.set()
+        super().destroy_node()
+
     def _play_once(self) -> None:
         offset = float(self.get_parameter('start_offset').value)
         wall0 = bag0 = None
         for msg in read_messages(self.bag, self._topics, offset):
-            if not self.context.ok():
+            if not self.context.ok() or self._stopping.is_set():
                 return
             rate = float(self.get_parameter('rate').value)
             if wall0 is None:
