@@ -19,7 +19,7 @@ from typing import Callable
 
 import yaml
 
-from physguide_physics.nodes.params import check_parameters, parameter_error
+from physguide_physics.node_runtime import check_parameters, parameter_error
 
 from .graph import GraphConfig
 from .registry import load_class, lookup

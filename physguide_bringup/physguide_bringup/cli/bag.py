@@ -17,7 +17,7 @@ def cmd_bag_info(args) -> int:
 def cmd_bag_play(args) -> int:
     from rclpy.parameter import Parameter
 
-    from ..nodes._main import run_standalone
+    from physguide_physics.node_runtime import run_node
     from ..nodes.bag_player import BagPlayerNode
     params = {
         'bag': str(args.bag), 'rate': float(args.rate), 'loop': bool(args.loop),
@@ -27,19 +27,19 @@ def cmd_bag_play(args) -> int:
     }
     if args.topics:
         params['topics'] = list(args.topics)
-    return run_standalone(BagPlayerNode, label='physguide bag play: error',
+    return run_node(BagPlayerNode, label='physguide bag play: error',
                           parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
 
 
 def cmd_bag_record(args) -> int:
     from rclpy.parameter import Parameter
 
-    from ..nodes._main import run_standalone
+    from physguide_physics.node_runtime import run_node
     from ..nodes.bag_recorder import BagRecorderNode
     params = {'output': str(args.output), 'topics': list(args.topics),
               'storage': 'sqlite3' if args.sqlite3 else args.storage,
               'max_messages': int(args.max_messages)}
-    return run_standalone(BagRecorderNode, label='physguide bag record: error',
+    return run_node(BagRecorderNode, label='physguide bag record: error',
                           parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
 
 

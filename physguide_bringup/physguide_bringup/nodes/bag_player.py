@@ -12,13 +12,13 @@ import time
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
-from physguide_physics.nodes.params import CheckedParameters
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from physguide_physics.node_runtime import CheckedParameters, run_node
+
 from ..bagio import BagError, bag_summary, read_messages
 from ..msgtypes import message_class
-from ._main import run_standalone
 
 
 class BagPlayerNode(CheckedParameters, Node):
@@ -146,7 +146,7 @@ class BagPlayerNode(CheckedParameters, Node):
 
 
 def main(args=None) -> int:
-    return run_standalone(BagPlayerNode, args, label='bag_player: failed to start')
+    return run_node(BagPlayerNode, args, label='bag_player: failed to start')
 
 
 if __name__ == '__main__':

@@ -14,12 +14,12 @@ import threading
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from physguide_physics.nodes.params import CheckedParameters
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from physguide_physics.node_runtime import CheckedParameters, run_node
 
 from ..bagio import STORAGES, BagError, BagWriter
 from ..msgtypes import message_class
-from ._main import run_standalone
 
 
 class BagRecorderNode(CheckedParameters, Node):
@@ -118,7 +118,7 @@ class BagRecorderNode(CheckedParameters, Node):
 
 
 def main(args=None) -> int:
-    return run_standalone(BagRecorderNode, args, label='bag_recorder: failed to start')
+    return run_node(BagRecorderNode, args, label='bag_recorder: failed to start')
 
 
 if __name__ == '__main__':

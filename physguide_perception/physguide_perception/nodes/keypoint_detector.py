@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
-from physguide_physics.nodes.params import CheckedParameters
+from physguide_physics.node_runtime import CheckedParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -149,8 +149,8 @@ class KeypointDetectorNode(CheckedParameters, Node):
 
 
 def main(args=None) -> int:
-    from physguide_physics.nodes.spin import spin_node
-    return spin_node(KeypointDetectorNode, 'keypoint_detector', args)
+    from physguide_physics.node_runtime import run_node
+    return run_node(KeypointDetectorNode, args, label='keypoint_detector: failed to start')
 
 
 if __name__ == '__main__':

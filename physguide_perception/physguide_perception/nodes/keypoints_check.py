@@ -13,7 +13,7 @@ from __future__ import annotations
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from physguide_physics.nodes.params import CheckedParameters
+from physguide_physics.node_runtime import CheckedParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from physguide_msgs.msg import Keypoints2D, TrackingStatus
@@ -79,8 +79,8 @@ class KeypointsCheckNode(CheckedParameters, Node):
 
 
 def main(args=None) -> int:
-    from physguide_physics.nodes.spin import spin_node
-    return spin_node(KeypointsCheckNode, 'keypoints_check', args)
+    from physguide_physics.node_runtime import run_node
+    return run_node(KeypointsCheckNode, args, label='keypoints_check: failed to start')
 
 
 if __name__ == '__main__':

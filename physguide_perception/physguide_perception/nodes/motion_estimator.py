@@ -32,7 +32,7 @@ import time
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
-from physguide_physics.nodes.params import CheckedParameters
+from physguide_physics.node_runtime import CheckedParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import CameraInfo
@@ -359,8 +359,8 @@ class MotionEstimatorNode(CheckedParameters, Node):
 
 
 def main(args=None) -> int:
-    from physguide_physics.nodes.spin import spin_node
-    return spin_node(MotionEstimatorNode, 'motion_estimator', args)
+    from physguide_physics.node_runtime import run_node
+    return run_node(MotionEstimatorNode, args, label='motion_estimator: failed to start')
 
 
 if __name__ == '__main__':

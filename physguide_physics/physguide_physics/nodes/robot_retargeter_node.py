@@ -21,7 +21,7 @@ import time
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
-from .params import CheckedParameters
+from ..node_runtime import CheckedParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped
@@ -197,8 +197,8 @@ class RobotRetargeterNode(CheckedParameters, Node):
 
 
 def main(args=None) -> int:
-    from .spin import spin_node
-    return spin_node(RobotRetargeterNode, 'robot_retargeter', args)
+    from ..node_runtime import run_node
+    return run_node(RobotRetargeterNode, args, label='robot_retargeter: failed to start')
 
 
 if __name__ == '__main__':

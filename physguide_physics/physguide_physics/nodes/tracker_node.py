@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
-from .params import CheckedParameters
+from ..node_runtime import CheckedParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from geometry_msgs.msg import PoseStamped
 from visualization_msgs.msg import MarkerArray
@@ -175,8 +175,8 @@ def _root_transform(header, q):
 
 
 def main(args=None) -> int:
-    from .spin import spin_node
-    return spin_node(TrackerNode, 'physics_tracker', args)
+    from ..node_runtime import run_node
+    return run_node(TrackerNode, args, label='physics_tracker: failed to start')
 
 
 if __name__ == '__main__':

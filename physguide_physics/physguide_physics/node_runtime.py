@@ -1,4 +1,7 @@
-"""Parameters checked where they are given, for every physguide node (ROS glue, no algorithm).
+"""What every physguide node executable shares (ROS glue, used by the nodes of all three packages;
+no algorithm): parameters checked where they are given, and the ``main()`` that spins one node.
+
+Parameters:
 
 * :class:`CheckedParameters` (a mixin before ``rclpy.node.Node``) accepts an integer for a
   parameter declared with a float default (``-p physics_tracker.fps=60``, ``height: 2`` in a YAML);
@@ -7,13 +10,15 @@
 * :func:`parameter_error` turns rclpy's refusals (a value outside the declared range, a value of
   the wrong type) into a :class:`ParameterError` with the range or the expected type.
 
-The node executables and the graph runner exit with code 2 on a ParameterError (a bad graph file
-or command line), like the runner does for a malformed graph YAML.
+:func:`run_node` spins one node until Ctrl-C / SIGTERM or until it sets ``node.finished``; a
+node that cannot start is reported in one line (no traceback) and the process exits 1, or 2 on a
+ParameterError (a bad graph file or command line, as the graph runner does for a malformed YAML).
 """
 
 from __future__ import annotations
 
 import difflib
+import sys
 
 EXIT_BAD_PARAMETER = 2
 
@@ -67,3 +72,38 @@ def parameter_error(err: Exception) -> ParameterError | None:
     if isinstance(err, InvalidParameterTypeException):
         return ParameterError(f'bad type: {err}')
     return None
+
+
+def run_node(node_cls, args=None, label: str | None = None, **node_kwargs) -> int:
+    """Spin one node until Ctrl-C / SIGTERM, or until it sets ``node.finished``.
+
+    Returns the process exit code: 0 on a clean stop, 1 when the node could not start or
+    reported a failure through ``node.exit_code``, 2 when it refused its parameters.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    code = 0
+    try:
+        with rclpy.init(args=args):
+            try:
+                node = node_cls(**node_kwargs)
+                check_parameters(node)
+            except Exception as err:  # noqa: BLE001 - report any start-up failure in one line
+                prefix = label or f'{node_cls.__name__}: failed to start'
+                bad = parameter_error(err)
+                print(f'{prefix}: {bad or err}', file=sys.stderr, flush=True)
+                return EXIT_BAD_PARAMETER if bad else 1
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            finished = getattr(node, 'finished', None)
+            try:
+                while rclpy.ok() and not (finished is not None and finished.is_set()):
+                    executor.spin_once(timeout_sec=0.1)
+            finally:
+                code = int(getattr(node, 'exit_code', 0) or 0)
+                executor.remove_node(node)
+                node.destroy_node()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    return code
