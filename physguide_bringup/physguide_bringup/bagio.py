@@ -150,6 +150,33 @@ def bag_summary(path: str | os.PathLike) -> BagInfo:
             raise BagError(f'{path}: cannot read the bag index: {err}') from None
 
 
+#: Trailing bytes a CDR message may carry beyond its last field. rosbags allows 3; Fast CDR (what
+#: rclpy serializes with) aligns even empty float64 sequences, so a JointState with empty velocity
+#: and effort carries 8 (measured: 92 bytes where rosbags' own serialization has 84).
+CDR_TAIL = 16
+
+
+def deserialize(store, raw: bytes, msgtype: str):
+    """A message of ``msgtype`` from CDR bytes, as ``store.deserialize_cdr`` but accepting the
+    alignment padding Fast CDR leaves after a message (up to :data:`CDR_TAIL` bytes)."""
+    import struct
+
+    from rosbags.serde import SerdeError
+    raw = memoryview(raw)
+    if len(raw) < 4 or bytes(raw[:2]) not in {b'\x00\x00', b'\x00\x01'}:
+        raise SerdeError('Invalid or unsupported CDR encapsulation.')
+    msgdef = store.get_msgdef(msgtype)
+    func = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
+    try:
+        message, pos = func(raw[4:], 0, msgdef.cls, store)
+    except (struct.error, UnicodeDecodeError, ValueError) as exc:
+        raise SerdeError(f'Could not deserialize {msgtype!r}: {exc}') from exc
+    if pos + 4 + CDR_TAIL < len(raw):
+        raise SerdeError(f'CDR message size mismatch for {msgtype!r}: {len(raw) - 4 - pos} bytes after its '
+                         'last field')
+    return message
+
+
 def bag_typestore(reader):
     """A typestore of the bag's own message definitions (what its writer recorded), with our
     typestore's types for connections that carry none."""
@@ -194,7 +221,7 @@ def bag_info(path: str | os.PathLike) -> BagInfo:
         try:
             for conn, t, raw in reader.messages():
                 last = (conn.topic, counts.get(conn.topic, 0), t)
-                store.deserialize_cdr(raw, conn.msgtype)
+                deserialize(store, raw, conn.msgtype)
                 counts[conn.topic] = counts.get(conn.topic, 0) + 1
                 start = t if start is None else min(start, t)
                 end = t if end is None else max(end, t)
@@ -254,7 +281,7 @@ def decode_messages(path: str | os.PathLike, topics: Sequence[str] | None = None
         k = index.get(m.topic, 0)
         index[m.topic] = k + 1
         try:
-            yield m, store.deserialize_cdr(m.data, m.msgtype)
+            yield m, deserialize(store, m.data, m.msgtype)
         except Exception as err:  # noqa: BLE001 - rosbags raises several types for damaged data
             raise BagError(f'{path}: damaged message: {m.topic} message {k} (time {m.log_time_ns * 1e-9:.9f} s): '
                            f'{type(err).__name__}: {err}') from None

@@ -73,7 +73,7 @@ def add_arguments(sub) -> None:
                                'pa_mpjpe, root_error, e_s, sigma_s, accel_error, foot_skating, penetration, '
                                'floating (mm; e_s and skating mm/frame, accel mm/frame^2), success (0-1, NaN '
                                'without physics), fps, physics, steps, guided, gradient.')
-    ev.add_argument('--split', default='test', choices=('train', 'val', 'test', 'all'), help='default test')
+    ev.add_argument('--split', default='test', choices=('train', 'val', 'test', 'unseen', 'all'), help='default test')
     ev.add_argument('--data', default='build/data', help='built data set (default build/data)')
     ev.add_argument('--mocap', help='a folder of BVH / ASF-AMC files to build (into --work) and score instead')
     ev.add_argument('--work', default='build/eval_data', help='where --mocap is built (default build/eval_data)')
