@@ -59,3 +59,9 @@ def test_version_and_the_same_input_the_same_way(tmp_path):
     assert parser.parse_args(['data', 'build', '-o', 'd']).out == 'd'
     missing = physguide('export', '--bvh', str(tmp_path / 'x.bvh'))
     assert missing.returncode == 2 and 'give the recorded run' in missing.stderr
+
+
+def test_training_extras_are_found_in_the_checkout():
+    from physguide_bringup.cli import train
+    assert train.TRAIN_REQUIREMENTS.is_file()
+    assert 'torch==' in train.TRAIN_REQUIREMENTS.read_text()

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .common import error, add_group
+from .common import add_group, error
 
 
 def cmd_bag_info(args) -> int:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import yaml
 
-from .common import error, write_json, add_group
+from .common import add_group, error, write_json
 
 
 def cmd_bench_tracker(args) -> int:

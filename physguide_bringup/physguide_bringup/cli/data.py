@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .common import error, write_json, log_skip, add_group, default_mocap
+from .common import add_group, default_mocap, error, log_skip, write_json
 
 
 def cmd_data_build(args) -> int:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from .common import error, write_json, log_skip, data_or_error
+from .common import data_or_error, error, log_skip, write_json
 
 
 def cmd_eval(args) -> int:

@@ -5,7 +5,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .common import error, data_or_error, add_group
+from .common import add_group, data_or_error, error
+
+
+#: the training extras of a checkout (absent in an installed package: then pip instructions)
+TRAIN_REQUIREMENTS = Path(__file__).resolve().parents[3] / 'requirements' / 'train.txt'
 
 
 def training_extras(command: str) -> int | None:
@@ -15,7 +19,7 @@ def training_extras(command: str) -> int | None:
     import subprocess
     if all(importlib.util.find_spec(m) is not None for m in ('torch', 'onnx')):
         return None
-    req = Path(__file__).resolve().parents[2] / 'requirements' / 'train.txt'
+    req = TRAIN_REQUIREMENTS
     if not req.is_file():
         return error(command, 'training needs torch and onnx (not needed to run the graph): pip install '
                     'torch==2.13.0 onnx==1.17.0')
