@@ -61,7 +61,7 @@ from .mocap.bvh import read_bvh
 from .mocap.clip import MocapError
 from .mocap.fbx import read_fbx
 from .mocap.files import (COMPRESSED_SUFFIXES, MOTION_SUFFIXES, SKELETON_SUFFIXES, asf_hint, logical_stem,
-                          logical_suffix, read_bytes, sniff)
+                          logical_suffix, read_head, sniff)
 from .mocap.rigs import resample, to_canonical
 from .retarget import IKConfig, Retargeter
 
@@ -136,7 +136,7 @@ def find_skeleton(amc: Path, root: Path, skeletons: dict[Path, list[Path]]) -> P
                                    key=lambda f: (names.index(logical_stem(f).lower()), str(f)))
     hint = None
     try:
-        hint = asf_hint(read_bytes(amc)[:4096].decode('utf-8', errors='replace'))
+        hint = asf_hint(read_head(amc, 4096).decode('utf-8', errors='replace'))
     except MocapError:
         pass
     if hint:
@@ -180,10 +180,12 @@ def discover(mocap_dir: str | Path) -> tuple[list[Source], list[dict]]:
     root = Path(mocap_dir)
     if not root.is_dir():
         raise MocapError(f'{root}: not a directory of motion capture files')
-    motions, failed = [], []
+    motions, failed, manifests = [], [], []
     skeletons: dict[Path, list[Path]] = {}
     n_candidates = 0
     for path in sorted(root.rglob('*')):
+        if path.name == 'MANIFEST.tsv':
+            manifests.append(path)
         raw = path.suffix.lower()
         suffix = logical_suffix(path)
         if not (suffix in MOTION_SUFFIXES + SKELETON_SUFFIXES or raw in COMPRESSED_SUFFIXES) or not path.is_file():
@@ -206,7 +208,7 @@ def discover(mocap_dir: str | Path) -> tuple[list[Source], list[dict]]:
             motions.append((path, fmt))
     if not n_candidates:
         raise MocapError(f'{root}: no .bvh, .amc or .fbx files found (compressed .xz/.gz ones included)')
-    manifests = _manifest_trials(root)
+    trials = _manifest_trials(manifests)
     out, ids = [], set()
     for path, fmt in motions:
         rel = path.relative_to(root)
@@ -223,19 +225,19 @@ def discover(mocap_dir: str | Path) -> tuple[list[Source], list[dict]]:
                 failed.append({'clip': clip_id, 'path': str(path), 'error': str(err)})
                 continue
         ids.add(clip_id)
-        m = re.match(r'^(\d+)_\d+', manifests.get(path.resolve(), stem))
+        m = re.match(r'^(\d+)_\d+', trials.get(path.resolve(), stem))
         subject = f'cmu{int(m.group(1))}' if m else folder
         out.append(Source(path, asf, clip_id, subject, subject if subject == folder else f'{folder}:{subject}', fmt))
     return out, failed
 
 
-def _manifest_trials(root: Path) -> dict[Path, str]:
-    """CMU trial ids that manifests give to renamed files: every ``MANIFEST.tsv`` under ``root``
-    with a ``staged_path`` (or ``path``) column, relative to the manifest's folder, and a
-    ``cmu_trial`` column (``60_01``), as in ``cmu_more``. Maps the file to its trial id."""
+def _manifest_trials(manifests: list[Path]) -> dict[Path, str]:
+    """CMU trial ids that manifests give to renamed files: every ``MANIFEST.tsv`` (found under the
+    mocap folder) with a ``staged_path`` (or ``path``) column, relative to the manifest's folder,
+    and a ``cmu_trial`` column (``60_01``), as in ``cmu_more``. Maps the file to its trial id."""
     import csv
     out = {}
-    for manifest in sorted(root.rglob('MANIFEST.tsv')):
+    for manifest in manifests:
         try:
             with open(manifest, newline='') as f:
                 for row in csv.DictReader(f, delimiter='\t'):
@@ -307,7 +309,7 @@ def _canon_key(src: Source, unit: float | None, up: str | None) -> str:
 
 def _read_job(src: Source, unit: float | None, up: str | None, cache_dir: Path):
     """Worker: canonical positions of one source, from the cache or read now.
-    Returns (positions, info, key) or an error string."""
+    Returns (positions, info) or an error string."""
     try:
         key = _canon_key(src, unit, up)
         cache = cache_dir / f'canon_{key}.npz'
@@ -321,7 +323,7 @@ def _read_job(src: Source, unit: float | None, up: str | None, cache_dir: Path):
             np.savez_compressed(cache, positions=pos, info=json.dumps(info))
         if len(pos) < 2:
             return f'{src.path}: fewer than 2 frames at {FPS:g} fps ({len(pos)})'
-        return pos, info, key
+        return pos, info
     except (MocapError, ValueError, OSError) as err:
         return str(err)
     except Exception as err:          # noqa: BLE001  (one file never stops the batch)
@@ -467,7 +469,7 @@ def build(mocap_dir: str | Path, out_dir: str | Path, progress: bool = True,
     # 3. retarget (cached by clip hash and body); the longest clips first, so workers finish together
     entries, jobs, todo = {}, [], []
     for clip_id in sorted(canon, key=lambda c: -len(canon[c][1])):
-        src, pos, info, key = canon[clip_id]
+        src, pos, info = canon[clip_id]
         hum, safe, body_hash = bodies[body_of[clip_id]]
         path = out / 'clips' / f'{clip_id}.npz'
         ik_key = hashlib.sha256(_code_hash(_RETARGET_MODULES).encode() + repr(ik).encode()
