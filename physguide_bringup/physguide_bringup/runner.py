@@ -19,7 +19,7 @@ from typing import Callable
 
 import yaml
 
-from physguide_physics.node_runtime import check_parameters, parameter_error
+from physguide_physics.node_runtime import ParameterError, create_node
 
 from .graph import GraphConfig
 from .registry import load_class, lookup
@@ -78,13 +78,11 @@ def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
                 overrides = [Parameter(k, value=v) for k, v in entry.parameters.items()]
                 cli = ['--ros-args', *_remap_args(graph, entry.name)] if entry.remappings else None
                 try:
-                    nodes.append(cls(node_name=entry.name, namespace=graph.namespace or None,
-                                     parameter_overrides=overrides, cli_args=cli))
-                    check_parameters(nodes[-1])
+                    nodes.append(create_node(cls, node_name=entry.name, namespace=graph.namespace or None,
+                                             parameter_overrides=overrides, cli_args=cli))
                 except Exception as err:  # noqa: BLE001 - report which node, then stop cleanly
-                    bad = parameter_error(err)
-                    _log(f'node {entry.name!r} ({entry.executable}) failed to start: {bad or err}')
-                    return EXIT_BAD_CONFIG if bad else EXIT_NODE_FAILED
+                    _log(f'node {entry.name!r} ({entry.executable}) failed to start: {err}')
+                    return EXIT_BAD_CONFIG if isinstance(err, ParameterError) else EXIT_NODE_FAILED
                 _log(f'started {entry.name} ({entry.executable})')
             executor = MultiThreadedExecutor(num_threads=threads)
             for node in nodes:

@@ -74,6 +74,25 @@ def parameter_error(err: Exception) -> ParameterError | None:
     return None
 
 
+def create_node(node_cls, **node_kwargs):
+    """``node_cls(**node_kwargs)`` with its parameters checked (:func:`check_parameters`); a node
+    that refuses its parameters is destroyed and the refusal raised as a :class:`ParameterError`,
+    any other start-up failure as it came."""
+    try:
+        node = node_cls(**node_kwargs)
+    except Exception as err:
+        bad = parameter_error(err)
+        if bad is not None:
+            raise bad from None
+        raise
+    try:
+        check_parameters(node)
+    except ParameterError:
+        node.destroy_node()
+        raise
+    return node
+
+
 def run_node(node_cls, args=None, label: str | None = None, **node_kwargs) -> int:
     """Spin one node until Ctrl-C / SIGTERM, or until it sets ``node.finished``.
 
@@ -87,13 +106,11 @@ def run_node(node_cls, args=None, label: str | None = None, **node_kwargs) -> in
     try:
         with rclpy.init(args=args):
             try:
-                node = node_cls(**node_kwargs)
-                check_parameters(node)
+                node = create_node(node_cls, **node_kwargs)
             except Exception as err:  # noqa: BLE001 - report any start-up failure in one line
                 prefix = label or f'{node_cls.__name__}: failed to start'
-                bad = parameter_error(err)
-                print(f'{prefix}: {bad or err}', file=sys.stderr, flush=True)
-                return EXIT_BAD_PARAMETER if bad else 1
+                print(f'{prefix}: {err}', file=sys.stderr, flush=True)
+                return EXIT_BAD_PARAMETER if isinstance(err, ParameterError) else 1
             executor = SingleThreadedExecutor()
             executor.add_node(node)
             finished = getattr(node, 'finished', None)
