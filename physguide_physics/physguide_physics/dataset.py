@@ -66,6 +66,8 @@ from .mocap.rigs import resample, to_canonical
 from .retarget import IKConfig, Retargeter
 
 CODE_VERSION = 'physguide-data-2'
+#: Clips whose mean retargeting error per joint exceeds this (mm) are not used (see :func:`build`).
+MAX_ERROR_MM = 20.0
 FPS = 30.0
 SPLITS = ('train', 'val', 'test', 'unseen')
 TEST_SUBJECTS = {'cmu7', 'cmu94'}
@@ -403,12 +405,15 @@ def _default_workers() -> int:
 def build(mocap_dir: str | Path, out_dir: str | Path, progress: bool = True,
           ik: IKConfig = IKConfig(), only: list[str] | None = None,
           unit: float | None = None, up: str | None = None, workers: int | None = None,
-          log=None) -> dict:
+          log=None, max_error_mm: float = MAX_ERROR_MM) -> dict:
     """Build the dataset; returns the report (also written to ``<out>/index.json``).
 
     ``unit`` (metres per file unit) and ``up`` ('+y', ...) apply to every file when given.
     ``workers`` processes read and retarget (default: one per CPU, at most 8). A file that cannot
-    be used is skipped with its reason (``report['failed']``, and one line to ``log`` when given)."""
+    be used is skipped with its reason (``report['failed']``, and one line to ``log`` when given).
+    A clip whose mean retargeting error exceeds ``max_error_mm`` is one the humanoid could not
+    follow (poses outside its joint ranges, e.g. crawling); it is skipped the same way, with its
+    error (0 keeps every clip)."""
     from tqdm import tqdm
     t0 = time.monotonic()
     workers = _default_workers() if workers is None else max(1, int(workers))
@@ -489,6 +494,11 @@ def build(mocap_dir: str | Path, out_dir: str | Path, progress: bool = True,
                 fail(src.clip_id, src.path, res or f'{src.path}: the retargeting worker crashed')
     for clip_id in sorted(entries):
         entry = entries[clip_id]
+        if max_error_mm and entry['error_mean_mm'] > max_error_mm:
+            fail(clip_id, entry['path'], f'{entry["path"]}: retargeting error {entry["error_mean_mm"]:.1f} mm '
+                 f'per joint on average (more than {max_error_mm:g} mm): the humanoid cannot follow this '
+                 f'capture (poses outside its joint ranges); not used')
+            continue
         entry['split'] = split_of(entry['subject'])        # the rules may change without a rebuild
         report['clips'].append(entry)
     report['failed'].sort(key=lambda f: f['path'])
@@ -496,6 +506,7 @@ def build(mocap_dir: str | Path, out_dir: str | Path, progress: bool = True,
     report['frames'] = {s: int(sum(c['frames'] for c in report['clips'] if c['split'] == s)) for s in SPLITS}
     report['hours'] = {s: round(report['frames'][s] / FPS / 3600.0, 4) for s in SPLITS}
     report['built'], report['n_failed'] = len(report['clips']), len(report['failed'])
+    report['max_error_mm'] = max_error_mm
     report['seconds'] = round(time.monotonic() - t0, 1)
     (out / 'index.json').write_text(json.dumps(report, indent=1))
     return report

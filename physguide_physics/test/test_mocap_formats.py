@@ -185,6 +185,12 @@ def test_bad_files_are_skipped_with_their_reason(tmp_path, mocap_dir):
     assert len(lines) == 4 and all(line.startswith('skipped ') for line in lines)
     assert report['built'] == 1 and report['n_failed'] == 4
     assert report['frames']['train'] == report['clips'][0]['frames'] > 0 and report['clips'][0]['format'] == 'bvh'
+    # a clip the humanoid follows worse than the limit is skipped with its error (the cache is reused)
+    limit = report['clips'][0]['error_mean_mm'] / 2
+    strict = build(user, tmp_path / 'out', progress=False, workers=1, max_error_mm=limit)
+    assert strict['built'] == 0 and strict['n_failed'] == 5
+    reason = {f['path'].rsplit('/', 1)[-1]: f['error'] for f in strict['failed']}['02_01 walk.bvh.xz']
+    assert 'retargeting error' in reason and f'more than {limit:g} mm' in reason
 
 
 def test_a_crashing_worker_skips_only_its_file(tmp_path):

@@ -16,7 +16,8 @@ def cmd_data_build(args) -> int:
                     '../shared/data/mocap or $PHYSGUIDE_DATA/mocap here)', 2)
     try:
         report = build(mocap, args.out, progress=not args.no_progress, only=args.only, unit=args.unit, up=args.up,
-                       workers=args.workers, log=log_skip)
+                       workers=args.workers, log=log_skip,
+                       **({} if args.max_error_mm is None else {'max_error_mm': args.max_error_mm}))
     except MocapError as err:
         return error('physguide data build', str(err))
     print(format_report(report, clips=not args.summary))
@@ -88,6 +89,9 @@ def add_arguments(sub) -> None:
                     'where it says, else inferred from the body height)')
     db.add_argument('--up', choices=('+x', '-x', '+y', '-y', '+z', '-z'),
                     help='up axis of every file (default: inferred, the head is up)')
+    db.add_argument('--max-error-mm', type=float, metavar='MM',
+                    help='skip clips whose mean retargeting error per joint is larger than this '
+                    '(default 20 mm, dataset.MAX_ERROR_MM; 0 keeps every clip)')
     db.add_argument('--no-progress', action='store_true', help='no progress bars')
     db.set_defaults(func=cmd_data_build)
     ds = dsub.add_parser('synth', help='synthetic keypoint bag of a built clip',
