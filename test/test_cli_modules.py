@@ -65,3 +65,18 @@ def test_training_extras_are_found_in_the_checkout():
     from physguide_bringup.cli import train
     assert train.TRAIN_REQUIREMENTS.is_file()
     assert 'torch==' in train.TRAIN_REQUIREMENTS.read_text()
+
+
+def test_camera_choices_are_the_samplers():
+    """train and eval offer exactly the camera sets synth knows (the CLI lists them without
+    importing synth)."""
+    from physguide_physics.synth import CAMERA_CHOICES
+    seen = []
+    for module in (cli.train, cli.eval_):
+        for name, parser in _commands(module):
+            for action in parser._actions:
+                if '--cameras' in action.option_strings:
+                    assert tuple(action.choices) == CAMERA_CHOICES, name
+                    assert action.default == 'users'
+                    seen.append(name)
+    assert sorted(seen) == ['eval', 'train denoiser', 'train encoder']

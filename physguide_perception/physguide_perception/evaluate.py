@@ -1,7 +1,8 @@
 """`physguide eval`: the paper's ablation on held-out clips (ROS-free; onnxruntime and mujoco).
 
 Each clip of the chosen split (or of any folder of BVH / ASF-AMC files, built first) is seen
-through a seeded random camera with the detector-error model; the streaming estimator
+through a seeded random camera (``cameras``: users' cameras of every kind by default, or one
+kind, :func:`~physguide_physics.synth.camera_sampler`) with the detector-error model; the streaming estimator
 (:class:`.sampling.SlidingWindowEstimator`) runs on those detections with each row's settings,
 the camera pose known (as the estimator node gets it from parameters or TF) and the subject's
 humanoid (its built body: shape known) for kinematics and tracking. Identical tracker settings
@@ -14,11 +15,14 @@ the committed frames), except where a row's name says otherwise.
 Metrics (mm unless stated; :mod:`physguide_physics.metrics`): MPJPE after pelvis alignment,
 PA-MPJPE, root position error, e_s and sigma_s, acceleration error, foot skating (feet in
 ground-truth contact), mean ground penetration, floating (lowest point above the floor in
-frames with a ground-truth contact), success rate (frames the tracker followed; rows without
+frames with a ground-truth contact), the gait's stance ankle height error (ankle joints'
+height against the ground truth's while its foot is in contact), success rate (frames the tracker followed; rows without
 physics: n/a), and frames per second of the estimator (one process, wall time per frame, all
 frames). Frames without a pose (the person out of the camera's view, status ``no_person``) are
 counted (``frames_without_pose``) and left out of every metric (see :func:`clip_metrics`).
-Per-clip values are averaged weighted by the frames with a pose.
+Per-clip values are averaged weighted by the frames with a pose, over the split and per
+activity group (:func:`~physguide_physics.dataset.activity_group` of the clip's manifest
+description).
 """
 
 from __future__ import annotations
@@ -36,6 +40,9 @@ from physguide_physics.skeleton import JOINTS
 from .sampling import EstimatorConfig, LocalTracker, SamplerConfig, SlidingWindowEstimator
 
 FEET = [JOINTS.index(j) for j in ('left_ankle', 'right_ankle', 'left_foot', 'right_foot')]
+ANKLES = FEET[:2]
+METRICS = ('mpjpe', 'pa_mpjpe', 'root_error', 'e_s', 'sigma_s', 'accel_error', 'foot_skating', 'penetration',
+           'floating', 'stance_ankle')
 
 
 @dataclass(frozen=True)
@@ -64,9 +71,9 @@ def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) ->
 
 def _clip_job(args):
     """Worker: every row on one clip; returns per-row metric inputs."""
-    clip_path, body_json, rows, seed, models_dir = args
+    clip_path, body_json, rows, seed, models_dir, cameras = args
     from physguide_physics.dataset import load_clip
-    from physguide_physics.synth import CameraSampler, DetectorErrorModel, observe
+    from physguide_physics.synth import DetectorErrorModel, camera_sampler, observe
     from physguide_physics.tracker import Tracker, TrackerConfig
 
     from .motion import Kinematics
@@ -79,7 +86,8 @@ def _clip_job(args):
     gt_q = clip['qpos'].astype(np.float64)
     gt_joints, gt_coco, _ = kin(gt_q, lowest=True)
     rng = np.random.default_rng(seed)
-    camera = CameraSampler().sample(rng, gt_q[0, :3])
+    height = float(json.loads(Path(body_json).read_text())['height'])
+    camera = camera_sampler(cameras).sample(rng, gt_q[0, :3], person_height=height)
     obs = observe(gt_coco, camera, rng, DetectorErrorModel())
     tracker = Tracker(hum, TrackerConfig())
     out = {}
@@ -118,7 +126,8 @@ def _segment_metrics(joints, gt, lowest, contact) -> dict:
             'root_error': float(np.linalg.norm(joints[:, 0] - gt[:, 0], axis=-1).mean() * 1000.0),
             'e_s': e_s, 'sigma_s': sigma_s, 'accel_error': metrics.acceleration_error(joints, gt),
             'foot_skating': metrics.foot_skating(joints[:, FEET], feet_contact),
-            'penetration': metrics.ground_penetration(lowest), 'floating': metrics.floating(lowest, contact.any(axis=1))}
+            'penetration': metrics.ground_penetration(lowest), 'floating': metrics.floating(lowest, contact.any(axis=1)),
+            'stance_ankle': metrics.stance_ankle_error(joints[:, ANKLES, 2], gt[:, ANKLES, 2], contact)}
 
 
 def clip_metrics(joints, gt, lowest, contact, success=None, have=None) -> dict:
@@ -134,10 +143,13 @@ def clip_metrics(joints, gt, lowest, contact, success=None, have=None) -> dict:
     if runs:
         per = [_segment_metrics(joints[a:b], gt[a:b], lowest[a:b], contact[a:b]) for a, b in runs]
         w = np.array([b - a for a, b in runs], float)
-        out = {k: float(np.average([p[k] for p in per], weights=w)) for k in per[0]}
+        out = {}
+        for k in per[0]:
+            vals = np.array([p[k] for p in per])
+            ok = np.isfinite(vals)
+            out[k] = float(np.average(vals[ok], weights=w[ok])) if ok.any() else float('nan')
     else:
-        out = {k: float('nan') for k in ('mpjpe', 'pa_mpjpe', 'root_error', 'e_s', 'sigma_s', 'accel_error',
-                                          'foot_skating', 'penetration', 'floating')}
+        out = {k: float('nan') for k in METRICS}
     out['success'] = (metrics.success_rate(np.asarray(success, bool)[have]) if success is not None and have.any()
                       else float('nan'))
     return out
@@ -145,8 +157,9 @@ def clip_metrics(joints, gt, lowest, contact, success=None, have=None) -> dict:
 
 def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None = None, seed: int = 0,
              models_dir: str | Path | None = None, workers: int = 2, clips: list[str] | None = None,
-             progress: bool = True, plots: str | Path | None = None) -> dict:
+             progress: bool = True, plots: str | Path | None = None, cameras: str = 'users') -> dict:
     """Run the rows on the clips of ``split`` ('all' for every clip); returns the report."""
+    from physguide_physics.dataset import activities, activity_group
     from multiprocessing import get_context
     from tqdm import tqdm
     root = Path(data_dir)
@@ -158,7 +171,9 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
         raise ValueError(f'no clips of split {split!r} in {root}')
     rows = rows or ablation_rows()
     jobs = [(str(root / 'clips' / f'{c["clip"]}.npz'), str(root / 'bodies' / f'{c["body"]}.json'), rows,
-             seed + i, str(models_dir) if models_dir else None) for i, c in enumerate(entries)]
+             seed + i, str(models_dir) if models_dir else None, cameras) for i, c in enumerate(entries)]
+    described = activities(index.get('mocap', ''))
+    group_of = {c['clip']: activity_group(described.get(str(Path(c['path']).resolve()))) for c in entries}
     t0 = time.time()
     results = []
     with get_context('fork').Pool(max(1, workers)) as pool:
@@ -166,30 +181,15 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
                         disable=not progress):
             results.append(res)
     results.sort(key=lambda r: r['clip'])
-    table = []
-    for row in rows:
-        per, weights, wall, total = [], [], 0.0, 0
-        for r in results:
-            o = r['rows'][row.name]
-            m = clip_metrics(o['joints'], r['gt_joints'], o['lowest'], r['contacts'],
-                             o['success'] if row.config.physics else None, o['have'])
-            per.append(m)
-            weights.append(int(o['have'].sum()))
-            wall += o['wall']
-            total += len(o['have'])
-        w = np.asarray(weights, float)
-        agg = {}
-        for k in per[0]:
-            vals = np.array([p[k] for p in per])
-            ok = np.isfinite(vals) & (w > 0)
-            agg[k] = float(np.average(vals[ok], weights=w[ok])) if ok.any() else float('nan')
-        agg.update({'row': row.name, 'frames': total, 'frames_with_pose': int(w.sum()),
-                    'frames_without_pose': total - int(w.sum()),
-                    'fps': float(total / max(wall, 1e-9)), 'physics': row.config.physics,
-                    'steps': row.config.sampler.steps, 'guided': row.config.sampler.guided,
-                    'gradient': row.config.sampler.gradient})
-        table.append(agg)
-    report = {'split': split, 'clips': [r['clip'] for r in results], 'seed': seed, 'rows': table,
+    table = [dict(_aggregate(results, row), row=row.name, physics=row.config.physics,
+                  steps=row.config.sampler.steps, guided=row.config.sampler.guided,
+                  gradient=row.config.sampler.gradient) for row in rows]
+    by_activity = {}
+    for group in sorted(set(group_of.values())):
+        part = [r for r in results if group_of[r['clip']] == group]
+        by_activity[group] = {'clips': len(part), 'rows': {row.name: _aggregate(part, row) for row in rows}}
+    report = {'split': split, 'clips': [r['clip'] for r in results], 'seed': seed, 'cameras': cameras,
+              'rows': table, 'activities': by_activity, 'activity_of': group_of,
               'estimator': {'window': rows[0].config.window, 'stride': rows[0].config.stride,
                             'lookahead': rows[0].config.lookahead, 'min_frames': rows[0].config.min_frames,
                             'smooth': rows[0].config.smooth, 'smooth_root': rows[0].config.smooth_root,
@@ -202,10 +202,52 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
     return report
 
 
+def _aggregate(results: list, row: Row) -> dict:
+    """One row's metrics over ``results`` (clips), weighted by their frames with a pose."""
+    per, weights, wall, total = [], [], 0.0, 0
+    for r in results:
+        o = r['rows'][row.name]
+        per.append(clip_metrics(o['joints'], r['gt_joints'], o['lowest'], r['contacts'],
+                                o['success'] if row.config.physics else None, o['have']))
+        weights.append(int(o['have'].sum()))
+        wall += o['wall']
+        total += len(o['have'])
+    w = np.asarray(weights, float)
+    agg = {}
+    for k in per[0]:
+        vals = np.array([p[k] for p in per])
+        ok = np.isfinite(vals) & (w > 0)
+        agg[k] = float(np.average(vals[ok], weights=w[ok])) if ok.any() else float('nan')
+    agg.update({'frames': total, 'frames_with_pose': int(w.sum()), 'frames_without_pose': total - int(w.sum()),
+                'fps': float(total / max(wall, 1e-9))})
+    return agg
+
+
+def format_activities(report: dict) -> str:
+    """PA-MPJPE (mm) and success per activity group, one column per row."""
+    names = [r['row'] for r in report['rows']]
+    head = f'{"activity":<24}{"clips":>6}{"frames":>8}' + ''.join(f'{f"({i + 1})":>16}' for i in range(len(names)))
+    lines = [head, '-' * len(head)]
+    for group, part in report.get('activities', {}).items():
+        first = part['rows'][names[0]]
+        cells = []
+        for r in report['rows']:
+            m = part['rows'][r['row']]
+            cell = f'{m["pa_mpjpe"]:.1f}'
+            if r['physics'] and np.isfinite(m['success']):
+                cell += f' {100 * m["success"]:5.1f}%'
+            cells.append(f'{cell:>16}')
+        lines.append(f'{group[:24]:<24}{part["clips"]:>6}{first["frames_with_pose"]:>8}' + ''.join(cells))
+    lines += [f'({i + 1}) {n}' for i, n in enumerate(names)]
+    lines.append('PA-MPJPE in mm (and success for rows with physics), per activity group of the clips')
+    return '\n'.join(lines)
+
+
 def format_table(report: dict) -> str:
     cols = [('MPJPE', 'mpjpe'), ('PA-MPJPE', 'pa_mpjpe'), ('root', 'root_error'), ('e_s', 'e_s'),
             ('sig_s', 'sigma_s'), ('accel', 'accel_error'), ('skate', 'foot_skating'),
-            ('pen', 'penetration'), ('float', 'floating'), ('success', 'success'), ('fps', 'fps')]
+            ('pen', 'penetration'), ('float', 'floating'), ('stance', 'stance_ankle'), ('success', 'success'),
+            ('fps', 'fps')]
     head = f'{"row":<52}' + ''.join(f'{c:>9}' for c, _ in cols)
     lines = [head, '-' * len(head)]
     for r in report['rows']:
@@ -220,7 +262,8 @@ def format_table(report: dict) -> str:
     r0 = report['rows'][0]
     lines.append(f'{len(report["clips"])} clips, {r0["frames"]} frames ({r0["frames_without_pose"]} without a pose in '
                  f'the first row: out of view, left out of every metric); lengths in mm '
-                 f'(e_s, skating: mm/frame; accel: mm/frame^2); MPJPE pelvis-aligned; fps per process')
+                 f'(e_s, skating: mm/frame; accel: mm/frame^2); MPJPE pelvis-aligned; stance: ankle height '
+                 f'error during the ground truth\'s stance; fps per process; cameras: {report.get("cameras", "users")}')
     return '\n'.join(lines)
 
 

@@ -2,7 +2,7 @@
 
 Data: windows of H frames from the built data set (``physguide data build``), split by subject.
 Every epoch of the encoder re-draws the observations: a random camera per window
-(:class:`~physguide_physics.synth.CameraSampler`) and the detector-error model
+(:class:`~physguide_physics.synth.UserCameraSampler`) and the detector-error model
 (:class:`~physguide_physics.synth.DetectorErrorModel`), seeded by the config's seed and the epoch.
 
 Encoder losses (the paper's Eq. 4 to 9): motion (normalized x, on a reparameterised sample
@@ -53,7 +53,7 @@ import numpy as np
 import torch
 
 from physguide_physics.humanoid import BodyDims, build_humanoid
-from physguide_physics.synth import CameraSampler, DetectorErrorModel, observe
+from physguide_physics.synth import DetectorErrorModel, UserCameraSampler, observe
 from physguide_physics.tracker import Tracker, TrackerConfig
 
 from .diffusion import MotionScheduler, SchedulerConfig
@@ -74,6 +74,8 @@ class EncoderTrainConfig:
     window: int = 16                 #: frames per window (H)
     window_stride: int = 8           #: start of one training window every this many frames
     epochs: int = 40
+    windows_per_epoch: int = 4096    #: training windows drawn per epoch (0: all of them)
+    val_windows: int = 1024          #: validation windows (whole validation subjects), 0: all
     batch: int = 16
     lr: float = 1e-3
     weight_decay: float = 1e-5
@@ -88,7 +90,7 @@ class EncoderTrainConfig:
     reproj_cap: float = 0.1          #: per-keypoint reprojection error cap (normalized coordinates)
     seed: int = 0
     max_clips: int = 0               #: use at most this many training clips (0: all; smoke runs)
-    camera: CameraSampler = field(default_factory=CameraSampler)
+    camera: UserCameraSampler = field(default_factory=UserCameraSampler)
     detector: DetectorErrorModel = field(default_factory=DetectorErrorModel)
 
 
@@ -116,8 +118,9 @@ class DenoiserTrainConfig:
     reproj_cap: float = 0.1
     seed: int = 1
     max_clips: int = 0
+    val_windows: int = 512           #: validation windows (whole validation subjects)
     workers: int = 2                 #: processes tracking the cache
-    camera: CameraSampler = field(default_factory=CameraSampler)
+    camera: UserCameraSampler = field(default_factory=UserCameraSampler)
     detector: DetectorErrorModel = field(default_factory=DetectorErrorModel)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     scheduler: SchedulerConfig = field(default_factory=SchedulerConfig)
@@ -174,7 +177,7 @@ class WindowData:
     def frames(self) -> int:
         return sum(len(c['qpos']) for c in self.clips)
 
-    def draw(self, rng: np.random.Generator, cameras: CameraSampler, detector: DetectorErrorModel,
+    def draw(self, rng: np.random.Generator, cameras: UserCameraSampler, detector: DetectorErrorModel,
              windows=None) -> dict:
         """Observations of ``windows`` (default all): arrays stacked over windows."""
         out = {k: [] for k in ('features', 'keypoints', 'x', 'joints', 'qpos', 'height', 'offsets', 'camera',
@@ -182,7 +185,7 @@ class WindowData:
         for i, s in (self.windows if windows is None else windows):
             c = self.clips[i]
             sl = slice(s, s + self.window)
-            cam = cameras.sample(rng, c['qpos'][s, :3])
+            cam = cameras.sample(rng, c['qpos'][s, :3], person_height=c['height'])
             obs = observe(c['coco'][sl], cam, rng, detector)
             feats, kp = observation_features(obs.keypoints, cam, c['height'] / REFERENCE_HEIGHT)
             out['features'].append(feats)
@@ -196,6 +199,20 @@ class WindowData:
             out['camera'].append(cam)
             out['window'].append((i, s))
         return {k: (np.asarray(v) if k not in ('camera', 'window', 'body') else v) for k, v in out.items()}
+
+
+def _spread(windows: list, n: int) -> list:
+    """At most ``n`` of ``windows`` (0: all), evenly spread over them (so over clips and subjects)."""
+    if not n or len(windows) <= n:
+        return list(windows)
+    return [windows[i] for i in np.linspace(0, len(windows) - 1, n).round().astype(int)]
+
+
+def _epoch_windows(data: 'WindowData', n: int, rng: np.random.Generator) -> list | None:
+    """``n`` training windows drawn for one epoch (all of them when ``n`` is 0 or not smaller)."""
+    if not n or len(data.windows) <= n:
+        return None
+    return [data.windows[i] for i in rng.choice(len(data.windows), size=n, replace=False)]
 
 
 def normalization(x: np.ndarray, min_std: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
@@ -321,10 +338,10 @@ def train_encoder(data_dir: str | Path, out_dir: str | Path, cfg: EncoderTrainCo
     train = WindowData(data_dir, ('train',), cfg.window, cfg.window_stride, cfg.max_clips)
     try:
         val = WindowData(data_dir, ('val',), cfg.window, cfg.window * 2, cfg.max_clips)
-        val_windows = None
+        val_windows = _spread(val.windows, cfg.val_windows)
     except TrainingError:          # a data set without validation subjects: every 10th training window
         val, val_windows = train, train.windows[::10]
-    first = train.draw(rng, cfg.camera, cfg.detector)
+    first = train.draw(rng, cfg.camera, cfg.detector, _epoch_windows(train, cfg.windows_per_epoch, rng))
     mean, std = normalization(first['x'])
     fk = TorchKinematics(mean, std)
     val_t = _tensors(val.draw(np.random.default_rng(12345), cfg.camera, cfg.detector, val_windows), mean, std)
@@ -334,7 +351,8 @@ def train_encoder(data_dir: str | Path, out_dir: str | Path, cfg: EncoderTrainCo
     log, best = [], (math.inf, None)
     bar = tqdm(range(cfg.epochs), desc='train encoder', unit='epoch', disable=not progress)
     for epoch in bar:
-        drawn = first if epoch == 0 else train.draw(rng, cfg.camera, cfg.detector)
+        drawn = first if epoch == 0 else train.draw(rng, cfg.camera, cfg.detector,
+                                                    _epoch_windows(train, cfg.windows_per_epoch, rng))
         data = _tensors(drawn, mean, std)
         n = len(data['x'])
         perm = torch.randperm(n)
@@ -567,12 +585,18 @@ def train_denoiser(data_dir: str | Path, out_dir: str | Path, cfg: DenoiserTrain
     rng = np.random.default_rng(cfg.seed + 1)
     t0 = time.time()
     data = WindowData(data_dir, ('train',), cfg.window, cfg.window_stride, cfg.max_clips)
-    n_val = max(1, len(data.windows) // 10)
-    order = rng.permutation(len(data.windows))
-    val_windows = [data.windows[i] for i in order[:n_val]]
-    train_data = _subset(data, [data.windows[i] for i in order[n_val:]])
+    try:            # validation: whole validation subjects, as for the encoder
+        val_data = WindowData(data_dir, ('val',), cfg.window, cfg.window * 2, cfg.max_clips)
+        val_windows = _spread(val_data.windows, cfg.val_windows)
+        train_data = data
+    except TrainingError:           # none in the data set: a tenth of the training windows
+        order = rng.permutation(len(data.windows))
+        n_val = max(1, min(len(data.windows) // 10, cfg.val_windows or len(data.windows)))
+        val_data, val_windows = data, [data.windows[i] for i in order[:n_val]]
+        train_data = _subset(data, [data.windows[i] for i in order[n_val:]])
+    n_val = len(val_windows)
     val_plain = _plain(encode_windows(encoder, enc_summary,
-                                      data.draw(np.random.default_rng(999), cfg.camera, cfg.detector, val_windows)))
+                                      val_data.draw(np.random.default_rng(999), cfg.camera, cfg.detector, val_windows)))
     mean, std = np.asarray(enc_summary['mean']), np.asarray(enc_summary['std'])
     fk = TorchKinematics(mean, std)
     sched = MotionScheduler(cfg.scheduler)
@@ -593,7 +617,7 @@ def train_denoiser(data_dir: str | Path, out_dir: str | Path, cfg: DenoiserTrain
             tc = time.time()
             cache = rollout_cache(model, encoder, enc_summary, train_data, cfg, rng, progress)
             val_cache = rollout_cache(model, encoder, enc_summary,
-                                      _subset(data, val_windows), replace(cfg, cache_windows=n_val),
+                                      _subset(val_data, val_windows), replace(cfg, cache_windows=n_val),
                                       np.random.default_rng(998), False)
             cache_s += time.time() - tc
             best = (math.inf, None)

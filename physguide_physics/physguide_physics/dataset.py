@@ -233,6 +233,57 @@ def discover(mocap_dir: str | Path) -> tuple[list[Source], list[dict]]:
     return out, failed
 
 
+def activities(mocap_dir: str | Path) -> dict[str, str]:
+    """Activity of each file that a ``MANIFEST.tsv`` under ``mocap_dir`` describes (its
+    ``description`` column, e.g. ``dance - fold in from side``): resolved path -> the text before
+    the first `` - `` (``dance``), lowercased. Files without a description are not in the map."""
+    import csv
+    out = {}
+    root = Path(mocap_dir)
+    if not root.is_dir():
+        return out
+    for manifest in sorted(root.rglob('MANIFEST.tsv')):
+        try:
+            with open(manifest, newline='') as f:
+                for row in csv.DictReader(f, delimiter='\t'):
+                    rel, text = row.get('staged_path') or row.get('path'), (row.get('description') or '').strip()
+                    if rel and text:
+                        out[str((manifest.parent / rel).resolve())] = text.split(' - ')[0].strip().lower()
+        except (OSError, UnicodeDecodeError, csv.Error):
+            continue
+    return out
+
+
+#: Coarse activity groups, first match of a keyword in the activity text.
+ACTIVITY_GROUPS = (
+    ('dance', ('dance', 'salsa', 'ballet', 'charleston', 'waltz', 'twist', 'pose')),
+    ('martial arts', ('karate', 'kick', 'punch', 'box', 'empi', 'gedan', 'kata', 'fight', 'martial', 'jab',
+                      'heian', 'mawashi', 'geri', 'oiduki', 'syutou', 'bassai')),
+    ('acrobatics', ('cartwheel', 'flip', 'handstand', 'acrobat', 'somersault', 'summersult', 'roll', 'tumbl')),
+    ('jumps', ('jump', 'hop', 'leap', 'skip')),
+    ('floor and sitting', ('get up', 'sit', 'kneel', 'crawl', 'lie', 'laying', 'lay ', 'stand up', 'squat')),
+    ('sports and play', ('basketball', 'football', 'soccer', 'golf', 'swing', 'playground', 'throw', 'catch',
+                         'ball', 'climb', 'swim', 'stroke', 'balance', 'putt', 'motorcycle')),
+    ('walk and run', ('walk', 'run', 'jog', 'march', 'navigate', 'step', 'stride', 'hobble', 'turn')),
+    ('everyday and gestures', ('carry', 'clean', 'wash', 'drink', 'conversation', 'wait', 'look', 'stand',
+                               'shak', 'bow', 'curtsey', 'comfort', 'quarrel', 'pull', 'wrench', 'reach',
+                               'pick up', 'lean', 'stretch', 'range of motion', 'laugh', 'wave', 'traffic',
+                               'nursery rhyme', 'vignette', 'vacation', 'lb')),
+)
+
+
+def activity_group(activity: str | None) -> str:
+    """The coarse group (:data:`ACTIVITY_GROUPS`) of an activity text; 'unlabelled' for none,
+    'other' when no keyword matches."""
+    if not activity:
+        return 'unlabelled'
+    text = activity.lower()
+    for group, words in ACTIVITY_GROUPS:
+        if any(w in text for w in words):
+            return group
+    return 'other'
+
+
 def _manifest_trials(manifests: list[Path]) -> dict[Path, str]:
     """CMU trial ids that manifests give to renamed files: every ``MANIFEST.tsv`` (found under the
     mocap folder) with a ``staged_path`` (or ``path``) column, relative to the manifest's folder,

@@ -90,6 +90,18 @@ def max_penetration(lowest: np.ndarray) -> float:
     return float(max(0.0, -float(np.min(lowest))) * 1000.0)
 
 
+def stance_ankle_error(ankle_z: np.ndarray, gt_ankle_z: np.ndarray, contact: np.ndarray) -> float:
+    """Gait: mean absolute error of the ankle joints' height during the ground truth's stance
+    (mm). ankle_z, gt_ankle_z: (F, 2) left and right ankle heights (m); contact: (F, 2) bool,
+    the ground truth's foot contacts. A crouched or tiptoe gait whose toes touch the floor reads
+    clean on floating but not here. NaN without stance frames."""
+    c = np.asarray(contact, bool)
+    if not c.any():
+        return float('nan')
+    d = np.abs(np.asarray(ankle_z, float) - np.asarray(gt_ankle_z, float))
+    return float(d[c].mean() * 1000.0)
+
+
 def floating(lowest: np.ndarray, contact: np.ndarray) -> float:
     """Mean height of the lowest body point above the floor over frames in which a contact is
     labelled (mm): a body said to touch the floor should have a point at z = 0.

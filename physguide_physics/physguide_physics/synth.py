@@ -3,10 +3,17 @@
 Used by training, benchmarks and the demo. Everything is seeded: the same seed, clip and
 configuration give the same observations.
 
-Camera: a pinhole camera in the ROS optical convention (x right, y down, z forward),
-placed at a random azimuth around the person, 2 to 8 m away horizontally, 0.5 to 2 m above
-the floor, aimed at the person's pelvis with extra pitch and roll, with a horizontal field
-of view of 45 to 75 degrees.
+Cameras: pinhole cameras in the ROS optical convention (x right, y down, z forward), placed at
+a random azimuth around the person and aimed at the pelvis with extra pitch and roll.
+
+* :class:`UserCameraSampler` (training and evaluation): cameras like users' cameras. Landscape
+  and portrait (35 %) frames from 640x480 to 3840x2160, a horizontal field of view of 20 to 90
+  degrees, and four kinds of viewpoint (:data:`CAMERA_KINDS`): ``tripod`` (0.8 to 1.8 m high),
+  ``handheld`` (1.2 to 1.8 m, pitch and roll up to 10 to 12 degrees), ``elevated`` (2.2 to 4 m,
+  a security camera looking down up to 45 degrees) and ``low`` (0.3 to 0.8 m). The distance
+  frames the person at 25 to 90 % of the image height (1 to 30 m).
+* :class:`CameraSampler` (the earlier, narrow set): 640x480 landscape, 2 to 8 m away, 0.5 to 2 m
+  high, a horizontal field of view of 45 to 75 degrees.
 
 Detector errors (:class:`DetectorErrorModel`), per keypoint k with COCO's per-keypoint
 spread sigma_k (Ruggero Ronchi & Perona 2017, the OKS constants) and the person's box
@@ -45,7 +52,7 @@ TORSO = (5, 6, 11, 12)
 
 @dataclass(frozen=True)
 class CameraSampler:
-    """Ranges of :func:`sample_camera`."""
+    """The earlier, narrow camera set (see the module docstring)."""
 
     width: int = 640
     height: int = 480
@@ -55,8 +62,10 @@ class CameraSampler:
     pitch_deg: tuple = (-5.0, 5.0)       #: extra pitch on top of aiming at the pelvis
     roll_deg: tuple = (-5.0, 5.0)
 
-    def sample(self, rng: np.random.Generator, pelvis: np.ndarray, heading: float | None = None) -> Camera:
-        """A camera looking at a person whose pelvis is at ``pelvis``; ``heading`` fixes the azimuth."""
+    def sample(self, rng: np.random.Generator, pelvis: np.ndarray, heading: float | None = None,
+               person_height: float = 1.75) -> Camera:
+        """A camera looking at a person whose pelvis is at ``pelvis``; ``heading`` fixes the azimuth
+        (``person_height`` is not used: the ranges are fixed)."""
         fov = np.deg2rad(rng.uniform(*self.fov_deg))
         f = 0.5 * self.width / np.tan(0.5 * fov)
         az = rng.uniform(0, 2 * np.pi) if heading is None else heading
@@ -68,6 +77,82 @@ class CameraSampler:
         target[2] += np.tan(pitch) * dist
         rot = look_at(pos, target, np.deg2rad(rng.uniform(*self.roll_deg)))
         return Camera(self.width, self.height, f, f, self.width / 2.0, self.height / 2.0, rot, pos)
+
+
+#: Viewpoint kinds of :class:`UserCameraSampler`: share of the draws, camera height above the
+#: floor (m), extra pitch (degrees, negative looks down) and roll on top of aiming at the pelvis.
+CAMERA_KINDS = {
+    'tripod': {'weight': 0.35, 'height': (0.8, 1.8), 'pitch': (-5.0, 5.0), 'roll': (-3.0, 3.0)},
+    'handheld': {'weight': 0.30, 'height': (1.2, 1.8), 'pitch': (-10.0, 10.0), 'roll': (-12.0, 12.0)},
+    'elevated': {'weight': 0.25, 'height': (2.2, 4.0), 'pitch': (-10.0, 5.0), 'roll': (-3.0, 3.0)},
+    'low': {'weight': 0.10, 'height': (0.3, 0.8), 'pitch': (-5.0, 10.0), 'roll': (-5.0, 5.0)},
+}
+#: Frame sizes (landscape; portrait swaps them): VGA, 720p, 1080p, 4K.
+RESOLUTIONS = ((640, 480), (1280, 720), (1920, 1080), (3840, 2160))
+
+
+@dataclass(frozen=True)
+class UserCameraSampler:
+    """Cameras like users' cameras (see the module docstring); ``kinds`` restricts the viewpoints
+    (e.g. ``('elevated',)`` to score one kind)."""
+
+    kinds: tuple = tuple(CAMERA_KINDS)
+    resolutions: tuple = RESOLUTIONS
+    portrait: float = 0.35               #: share of portrait frames
+    fov_deg: tuple = (20.0, 90.0)        #: horizontal field of view (across the image width)
+    framing: tuple = (0.25, 0.9)         #: the person's standing height over the image height
+    distance: tuple = (1.0, 30.0)        #: limits of the horizontal distance (m)
+    max_look_down_deg: float = 45.0      #: steepest view down onto the pelvis
+
+    def __post_init__(self):
+        unknown = [k for k in self.kinds if k not in CAMERA_KINDS]
+        if unknown or not self.kinds:
+            raise ValueError(f'camera kinds must be some of {", ".join(CAMERA_KINDS)}, got {list(self.kinds)}')
+
+    def sample_kind(self, rng: np.random.Generator) -> str:
+        w = np.array([CAMERA_KINDS[k]['weight'] for k in self.kinds])
+        return self.kinds[int(rng.choice(len(self.kinds), p=w / w.sum()))]
+
+    def sample(self, rng: np.random.Generator, pelvis: np.ndarray, heading: float | None = None,
+               person_height: float = 1.75, kind: str | None = None) -> Camera:
+        """A camera looking at a person of ``person_height`` whose pelvis is at ``pelvis``."""
+        kind = kind or self.sample_kind(rng)
+        spec = CAMERA_KINDS[kind]
+        width, height = self.resolutions[int(rng.integers(len(self.resolutions)))]
+        if rng.random() < self.portrait:
+            width, height = height, width
+        fov = np.deg2rad(rng.uniform(*self.fov_deg))
+        f = 0.5 * width / np.tan(0.5 * fov)
+        frac = rng.uniform(*self.framing)
+        dist = float(np.clip(person_height * f / (frac * height), *self.distance))
+        h = rng.uniform(*spec['height'])
+        drop = h - pelvis[2]
+        if drop > 0:        # no steeper than max_look_down_deg onto the pelvis
+            dist = max(dist, drop / np.tan(np.deg2rad(self.max_look_down_deg)))
+        az = rng.uniform(0, 2 * np.pi) if heading is None else heading
+        pos = np.array([pelvis[0] + dist * np.cos(az), pelvis[1] + dist * np.sin(az), h])
+        target = np.array(pelvis, dtype=np.float64)
+        vfov = 2 * np.arctan(0.5 * height / f)
+        pitch = np.clip(np.deg2rad(rng.uniform(*spec['pitch'])), -0.25 * vfov, 0.25 * vfov)   # keep the pelvis in view
+        target[2] += np.tan(pitch) * dist
+        rot = look_at(pos, target, np.deg2rad(rng.uniform(*spec['roll'])))
+        return Camera(width, height, f, f, width / 2.0, height / 2.0, rot, pos)
+
+
+def camera_sampler(name: str):
+    """A sampler by name: ``users`` (all kinds), one kind of :data:`CAMERA_KINDS`, or ``classic``
+    (:class:`CameraSampler`)."""
+    if name == 'classic':
+        return CameraSampler()
+    if name == 'users':
+        return UserCameraSampler()
+    if name in CAMERA_KINDS:
+        return UserCameraSampler(kinds=(name,))
+    raise ValueError(f'unknown cameras {name!r}: users, classic or one of {", ".join(CAMERA_KINDS)}')
+
+
+#: Names :func:`camera_sampler` knows.
+CAMERA_CHOICES = ('users', *CAMERA_KINDS, 'classic')
 
 
 @dataclass(frozen=True)

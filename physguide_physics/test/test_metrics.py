@@ -45,3 +45,16 @@ def test_foot_metrics():
     assert metrics.max_penetration(lowest) == pytest.approx(4.0)
     assert metrics.floating(np.array([0.02, 0.0, 0.5]), np.array([True, True, False])) == pytest.approx(10.0)
     assert metrics.success_rate([True, False, True, True]) == 0.75
+
+
+def test_stance_ankle_error_counts_only_the_ground_truths_stance():
+    gt = np.full((10, 2), 0.08)
+    est = gt.copy()
+    est[:, 0] += 0.12                      # a crouched, tiptoe left ankle: 12 cm too high
+    contact = np.zeros((10, 2), bool)
+    contact[:5, 0] = True                  # left stance in the first half
+    contact[5:, 1] = True                  # right stance in the second
+    assert metrics.stance_ankle_error(est, gt, contact) == pytest.approx(60.0)   # half the stance frames off by 120 mm
+    est[5:, 0] += 1.0                      # swing-phase error does not count
+    assert metrics.stance_ankle_error(est, gt, contact) == pytest.approx(60.0)
+    assert np.isnan(metrics.stance_ankle_error(est, gt, np.zeros((10, 2), bool)))

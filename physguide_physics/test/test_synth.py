@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from physguide_physics.synth import CameraSampler, DetectorErrorModel, look_at, observe
+from physguide_physics.synth import (CAMERA_KINDS, CameraSampler, DetectorErrorModel, UserCameraSampler,
+                                    camera_sampler, look_at, observe)
 
 
 def _person(frames=200, seed=0):
@@ -42,6 +43,43 @@ def test_sampled_cameras_respect_their_ranges():
         uv, z = cam.project(pelvis)
         assert abs(uv[0] - cam.cx) < 0.05 * cam.width and z > 0   # aimed at the person
         np.testing.assert_allclose(cam.rotation @ cam.rotation.T, np.eye(3), atol=1e-9)
+
+
+def test_user_cameras_cover_what_users_film_with():
+    """Portrait and landscape, 480p to 4K, 20 to 90 degrees, 0.3 to 4 m high, looking down up to
+    45 degrees, every viewpoint kind; the person framed and in front of the camera."""
+    rng = np.random.default_rng(0)
+    s = UserCameraSampler()
+    pelvis = np.array([1.0, 2.0, 0.95])
+    kinds, sizes, fovs, heights, downs, portrait = set(), set(), [], [], [], 0
+    for _ in range(3000):
+        kind = s.sample_kind(rng)
+        cam = s.sample(rng, pelvis, person_height=1.75, kind=kind)
+        kinds.add(kind)
+        sizes.add((max(cam.width, cam.height), min(cam.width, cam.height)))
+        portrait += cam.height > cam.width
+        fovs.append(np.rad2deg(2 * np.arctan(cam.width / (2 * cam.fx))))
+        lo, hi = CAMERA_KINDS[kind]['height']
+        assert lo <= cam.position[2] <= hi
+        heights.append(cam.position[2])
+        downs.append(np.rad2deg(np.arcsin(-cam.rotation[2, 2])))        # optical z below the horizon
+        uv, z = cam.project(pelvis)
+        assert z > 0.5 and 0 <= uv[0] < cam.width and 0 <= uv[1] < cam.height   # the pelvis in view
+        np.testing.assert_allclose(cam.rotation @ cam.rotation.T, np.eye(3), atol=1e-9)
+    assert kinds == set(CAMERA_KINDS)
+    assert sizes == {(640, 480), (1280, 720), (1920, 1080), (3840, 2160)}
+    assert 0.25 < portrait / 3000 < 0.45
+    assert min(fovs) < 22 and max(fovs) > 88 and min(fovs) >= 20 - 1e-6 and max(fovs) <= 90 + 1e-6
+    assert min(heights) < 0.35 and max(heights) > 3.9
+    assert max(downs) > 40 and np.mean(np.array(downs) > 15) > 0.1       # elevated views look down
+    assert max(downs) <= 45 + 12                                          # 45 onto the pelvis + extra pitch
+    # one kind only, and the names
+    assert {camera_sampler('elevated').sample(rng, pelvis).position[2] >= 2.2 for _ in range(20)} == {True}
+    assert isinstance(camera_sampler('classic'), CameraSampler)
+    with pytest.raises(ValueError, match='tripod'):
+        camera_sampler('drone')
+    with pytest.raises(ValueError):
+        UserCameraSampler(kinds=('drone',))
 
 
 def test_look_at_optical_convention():

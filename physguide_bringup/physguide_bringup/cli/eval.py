@@ -10,7 +10,7 @@ from .common import data_or_error, error, log_skip, write_json
 def cmd_eval(args) -> int:
     from dataclasses import replace
 
-    from physguide_perception.evaluate import ablation_rows, evaluate, format_table
+    from physguide_perception.evaluate import ablation_rows, evaluate, format_activities, format_table
     from physguide_perception.sampling import EstimatorConfig
     try:
         base = replace(EstimatorConfig(), **{k: v for k, v in (('stride', args.stride), ('lookahead', args.lookahead),
@@ -47,10 +47,13 @@ def cmd_eval(args) -> int:
         rows = [r for r in rows if any(k in r.name for k in args.rows)]
     try:
         report = evaluate(data, split, rows, seed=args.seed, models_dir=args.models, workers=args.workers,
-                          clips=args.clips, progress=not args.no_progress, plots=args.plots)
+                          clips=args.clips, progress=not args.no_progress, plots=args.plots, cameras=args.cameras)
     except ValueError as err:
         return error('physguide eval', str(err))
     print(format_table(report))
+    if len(report['activities']) > 1:
+        print()
+        print(format_activities(report))
     if args.plots:
         print(f'plots: {args.plots}/<clip>.png')
     if args.json:
@@ -71,8 +74,9 @@ def add_arguments(sub) -> None:
                                'seconds, rows[]: row, frames, frames_with_pose, frames_without_pose (out of view; '
                                'left out of every metric), mpjpe (pelvis-aligned), '
                                'pa_mpjpe, root_error, e_s, sigma_s, accel_error, foot_skating, penetration, '
-                               'floating (mm; e_s and skating mm/frame, accel mm/frame^2), success (0-1, NaN '
-                               'without physics), fps, physics, steps, guided, gradient.')
+                               'floating, stance_ankle (mm; e_s and skating mm/frame, accel mm/frame^2), success '
+                               '(0-1, NaN without physics), fps, physics, steps, guided, gradient; cameras; '
+                               'activities{group: {clips, rows{row: metrics}}}; activity_of{clip: group}.')
     ev.add_argument('--split', default='test', choices=('train', 'val', 'test', 'unseen', 'all'), help='default test')
     ev.add_argument('--data', default='build/data', help='built data set (default build/data)')
     ev.add_argument('--mocap', help='a folder of BVH / ASF-AMC files to build (into --work) and score instead')
@@ -89,6 +93,10 @@ def add_arguments(sub) -> None:
     ev.add_argument('--min-keypoints', type=int, help='keypoints a detection needs to count (default 8)')
     ev.add_argument('--smooth', type=float, help='smoothing of joint angles, frames (default 2)')
     ev.add_argument('--smooth-root', type=float, help='smoothing of the root position, frames (default 8)')
+    ev.add_argument('--cameras', default='users', choices=('users', 'tripod', 'handheld', 'elevated', 'low', 'classic'),
+                    help='synthetic cameras: users\' cameras of every kind (portrait and landscape, 480p to 4K, '
+                    '20 to 90 degrees), one kind of viewpoint, or classic (640x480, 45 to 75 degrees, 0.5 to 2 m '
+                    'high; the cameras of the earlier tables) (default users)')
     ev.add_argument('--seed', type=int, default=0, help='seed of cameras, detector errors and sampling (default 0)')
     ev.add_argument('--workers', type=int, default=2, help='processes (default 2)')
     ev.add_argument('--no-progress', action='store_true', help='no progress bars')

@@ -39,8 +39,10 @@ def cmd_train_encoder(args) -> int:
     bad = data_or_error(args.data, 'physguide train encoder')
     if bad is not None:
         return bad
+    from physguide_physics.synth import camera_sampler
     cfg = EncoderTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips,
-                             window_stride=args.window_stride)
+                             window_stride=args.window_stride, windows_per_epoch=args.windows_per_epoch,
+                             val_windows=args.val_windows, camera=camera_sampler(args.cameras))
     try:
         s = train_encoder(args.data, args.out, cfg, progress=not args.no_progress)
     except TrainingError as err:
@@ -61,8 +63,10 @@ def cmd_train_denoiser(args) -> int:
     bad = data_or_error(args.data, 'physguide train denoiser')
     if bad is not None:
         return bad
+    from physguide_physics.synth import camera_sampler
     cfg = DenoiserTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips,
-                              cache_windows=args.cache_windows, workers=args.workers)
+                              cache_windows=args.cache_windows, workers=args.workers, val_windows=args.val_windows,
+                              camera=camera_sampler(args.cameras))
     try:
         s = train_denoiser(args.data, args.out, cfg, progress=not args.no_progress)
     except TrainingError as err:
@@ -111,13 +115,22 @@ def add_arguments(sub) -> None:
                                      'the guided step, the MuJoCo tracker follows those x_t once, and later epochs '
                                      'mix these guided samples with unguided ones. Writes denoiser.pt, '
                                      'denoiser.json, denoiser_log.csv and denoiser_loss.png to --out.')
-    for t, epochs, seed in ((te, 40, 0), (td, 60, 1)):
+    cameras = ('users', 'tripod', 'handheld', 'elevated', 'low', 'classic')    # synth.CAMERA_CHOICES
+    for t, epochs, seed, n_val in ((te, 40, 0, 1024), (td, 60, 1, 512)):
         t.add_argument('--data', default='build/data', help='built data set (default build/data)')
         t.add_argument('--out', '-o', default='build/models', help='checkpoint folder (default build/models)')
         t.add_argument('--epochs', type=int, default=epochs, help=f'epochs (default {epochs})')
         t.add_argument('--seed', type=int, default=seed, help=f'seed (default {seed})')
         t.add_argument('--max-clips', type=int, default=0, help='use at most this many clips (0: all; smoke runs)')
         t.add_argument('--no-progress', action='store_true', help='no progress bars')
+        t.add_argument('--cameras', choices=cameras, default='users',
+                       help='synthetic cameras: users\' cameras of every kind (portrait and landscape, 480p to 4K, '
+                       '20 to 90 degrees, tripod, hand-held, elevated, low), one kind, or classic (640x480, '
+                       '45 to 75 degrees, 0.5 to 2 m high)')
+        t.add_argument('--val-windows', type=int, default=n_val,
+                       help=f'validation windows, spread over the validation subjects (default {n_val}; 0: all)')
+    te.add_argument('--windows-per-epoch', type=int, default=4096,
+                    help='training windows drawn each epoch (default 4096; 0: all of them)')
     te.add_argument('--window-stride', type=int, default=8, help='a training window every this many frames (default 8)')
     td.add_argument('--cache-windows', type=int, default=6000, help='rolled-out and tracked windows in the cache (default 6000; at most the '
                                                         'training windows)')
