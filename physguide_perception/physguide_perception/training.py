@@ -74,7 +74,7 @@ class EncoderTrainConfig:
     window: int = 16                 #: frames per window (H)
     window_stride: int = 8           #: start of one training window every this many frames
     epochs: int = 40
-    windows_per_epoch: int = 4096    #: training windows drawn per epoch (0: all of them)
+    windows_per_epoch: int = 2048    #: training windows drawn per epoch (0: all of them)
     val_windows: int = 1024          #: validation windows (whole validation subjects), 0: all
     batch: int = 16
     lr: float = 1e-3

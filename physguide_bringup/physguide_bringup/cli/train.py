@@ -129,8 +129,8 @@ def add_arguments(sub) -> None:
                        '45 to 75 degrees, 0.5 to 2 m high)')
         t.add_argument('--val-windows', type=int, default=n_val,
                        help=f'validation windows, spread over the validation subjects (default {n_val}; 0: all)')
-    te.add_argument('--windows-per-epoch', type=int, default=4096,
-                    help='training windows drawn each epoch (default 4096; 0: all of them)')
+    te.add_argument('--windows-per-epoch', type=int, default=2048,
+                    help='training windows drawn each epoch (default 2048; 0: all of them)')
     te.add_argument('--window-stride', type=int, default=8, help='a training window every this many frames (default 8)')
     td.add_argument('--cache-windows', type=int, default=6000, help='rolled-out and tracked windows in the cache (default 6000; at most the '
                                                         'training windows)')

@@ -8,8 +8,16 @@ with the shipped ONNX models; each guided denoising step and each commit is a ca
 (physguide_msgs/HumanMotion, the denoised kinematic pose of each final frame) and
 ``motion/status`` (physguide_msgs/TrackingStatus): one per input frame, with reason ``ok``,
 ``interpolated`` (no usable detection, filled in from its neighbours), ``tracking_failed``,
-``no_person``, ``no_camera_info``, ``invalid_input``, ``duplicate_stamp``, ``out_of_order`` or
-``tracker_unavailable``.
+``no_person``, ``no_camera_info``, ``invalid_input``, ``duplicate_stamp``, ``out_of_order``,
+``tracker_unavailable`` or ``dropped``.
+
+Every frame is accounted for: a frame that arrives while ``max_queue`` frames already wait for
+the worker gets ``dropped`` at once (the message says why); keypoint messages that DDS reports
+lost before they reached the node (the ``message_lost`` event) are counted and reported in a
+``dropped`` status with an empty stamp; the subscription's history depth is ``queue_depth``.
+When the tracker fails (not there, or no answer within ``track_timeout_s``), the frames of that
+estimate get ``tracker_unavailable`` and later frames get it at once, without waiting, until the
+tracker's service is back (it is probed every ``tracker_retry_s``); then tracking resumes.
 
 Camera pose in the world (z up, floor at z = 0): parameters ``camera_height``,
 ``camera_pitch_deg`` (down positive), ``camera_roll_deg`` and ``camera_yaw_deg``; the camera
@@ -33,6 +41,7 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from physguide_physics.node_runtime import CheckedParameters
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import CameraInfo
@@ -53,24 +62,47 @@ from ..sampling import EstimatorConfig, SamplerConfig, SlidingWindowEstimator, T
 
 
 class ServiceTracker:
-    """Tracker backend over the ``track_motion`` service (called from the worker thread)."""
+    """Tracker backend over the ``track_motion`` service (called from the worker thread).
 
-    def __init__(self, node, qpos_names: list[str], timeout_s: float, frame_id: str):
+    After a failed call the tracker counts as down: calls fail at once (no waiting) until the
+    service is there again and ``retry_s`` has passed since the last failure, when one call tries
+    it again with the full timeout."""
+
+    def __init__(self, node, qpos_names: list[str], timeout_s: float, frame_id: str, retry_s: float = 1.0):
         self.node = node
         self.names = qpos_names
         self.timeout = timeout_s
+        self.retry = retry_s
         self.frame_id = frame_id
         self.client = node.create_client(TrackMotion, 'track_motion')
         self.reset_client = node.create_client(Trigger, 'reset')
+        self.down: str | None = None          # why the last call failed; None while the tracker answers
+        self._failed_at = 0.0
 
     def _call(self, client, req):
-        if not client.wait_for_service(timeout_sec=self.timeout):
-            raise TimeoutError(f'service {client.srv_name} is not available')
-        done = threading.Event()
-        fut = client.call_async(req)
-        fut.add_done_callback(lambda _f: done.set())
-        if not done.wait(self.timeout):
-            raise TimeoutError(f'service {client.srv_name} did not answer within {self.timeout:.1f} s')
+        if self.down is not None:
+            if not client.service_is_ready():
+                raise TimeoutError(f'{self.down} (service {client.srv_name} still not available)')
+            if time.monotonic() - self._failed_at < self.retry:
+                raise TimeoutError(f'{self.down} (retrying every {self.retry:g} s)')
+        try:
+            if not client.wait_for_service(timeout_sec=self.timeout if self.down is None else 0.0):
+                raise TimeoutError(f'service {client.srv_name} is not available')
+            done = threading.Event()
+            fut = client.call_async(req)
+            fut.add_done_callback(lambda _f: done.set())
+            if not done.wait(self.timeout):
+                client.remove_pending_request(fut)
+                raise TimeoutError(f'service {client.srv_name} did not answer within {self.timeout:.1f} s')
+        except TimeoutError as err:
+            if self.down is None:
+                self.node.get_logger().error(f'tracker down: {err}; frames get tracker_unavailable at once '
+                                             f'until it is back')
+            self.down, self._failed_at = str(err), time.monotonic()
+            raise
+        if self.down is not None:
+            self.node.get_logger().info('tracker back: tracking resumes')
+            self.down = None
         return fut.result()
 
     def simulate(self, qpos: np.ndarray, commit: int, stamps: list) -> TrackOutcome:
@@ -145,7 +177,16 @@ class MotionEstimatorNode(CheckedParameters, Node):
         d('track_timeout_s', 5.0, ParameterDescriptor(description='wait for track_motion at most this long', **ro))
         d('flush_after_s', 0.5, ParameterDescriptor(description='commit pending frames after this long '
                                                                 'without input (end of a stream)', **ro))
+        d('tracker_retry_s', 1.0, ParameterDescriptor(description='while the tracker is down, probe it again '
+                                                                  'after this long (frames in between get '
+                                                                  'tracker_unavailable at once)', **ro))
         d('reliable', True, ParameterDescriptor(description='reliable QoS on keypoints', **ro))
+        d('queue_depth', 1000, ParameterDescriptor(description='history depth of the keypoints subscription '
+                                                               '(messages DDS keeps for the node)',
+                                                   integer_range=[IntegerRange(from_value=1, to_value=100000)], **ro))
+        d('max_queue', 1000, ParameterDescriptor(description='keypoint frames waiting for the worker at most; '
+                                                             'a frame beyond gets status dropped at once',
+                                                 integer_range=[IntegerRange(from_value=1, to_value=100000)], **ro))
         d('camera_wait_s', 2.0, ParameterDescriptor(description='frames wait this long for the first '
                                                                 'camera_info, then get status no_camera_info', **ro))
         gp = lambda n: self.get_parameter(n).value  # noqa: E731
@@ -168,7 +209,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
         self.frame_id = gp('frame_id')
         self.flush_after = float(gp('flush_after_s'))
         self.backend = ServiceTracker(self, self.humanoid.qpos_names(), float(gp('track_timeout_s')),
-                                      self.frame_id) if self.cfg.physics else None
+                                      self.frame_id, float(gp('tracker_retry_s'))) if self.cfg.physics else None
         self.seed = int(gp('seed'))
         self.estimator = None
         self._camera_info = None
@@ -179,9 +220,13 @@ class MotionEstimatorNode(CheckedParameters, Node):
         self._queue: queue.Queue = queue.Queue()
         self._input_notes: dict[int, str] = {}
         self.counts: dict[str, int] = {}
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+        self.max_queue = int(gp('max_queue'))
+        self._queued_frames = 0               # keypoint frames in the queue (callbacks add, the worker takes)
+        self._count_lock = threading.Lock()
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(gp('queue_depth')),
                          reliability=ReliabilityPolicy.RELIABLE if gp('reliable') else ReliabilityPolicy.BEST_EFFORT)
-        self.create_subscription(Keypoints2D, 'keypoints', lambda m: self._queue.put(('kp', m)), qos)
+        self.create_subscription(Keypoints2D, 'keypoints', self._on_keypoints_msg, qos,
+                                 event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_lost))
         self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info, 10)
         self.create_subscription(PoseStamped, 'camera_pose', self._on_camera_pose, 10)
         self._kinematic = self.create_publisher(HumanMotion, 'motion/kinematic', 100)
@@ -196,6 +241,26 @@ class MotionEstimatorNode(CheckedParameters, Node):
             f'T={self.cfg.sampler.steps}, s={self.cfg.sampler.guided}, physics {"on" if self.cfg.physics else "off"}')
 
     # -- callbacks (ROS executor threads) ---------------------------------------------------------
+    def _on_keypoints_msg(self, msg: Keypoints2D) -> None:
+        with self._count_lock:
+            full = self._queued_frames >= self.max_queue
+            if not full:
+                self._queued_frames += 1
+        if full:
+            self.get_logger().warning(f'{self.max_queue} frames already wait for the estimator: frames are dropped '
+                                      '(raise max_queue, or feed slower)', throttle_duration_sec=2.0)
+            self._publish_status(msg.header, False, 'dropped',
+                                 f'queue_overflow: {self.max_queue} frames were waiting for the estimator')
+            return
+        self._queue.put(('kp', msg))
+
+    def _on_lost(self, info) -> None:
+        n = int(info.total_count_change)
+        self.get_logger().error(f'{n} keypoint messages lost before they reached the node ({info.total_count} in all; '
+                                'raise queue_depth or use reliable QoS)')
+        self._publish_status(Header(frame_id=self.frame_id), False, 'dropped',
+                             f'lost_messages: {n} keypoint messages lost in transport ({info.total_count} in all)')
+
     def _on_camera_info(self, msg: CameraInfo) -> None:
         info = {'k': list(msg.k), 'width': msg.width, 'height': msg.height}
         self._queue.put(('camera', info))
@@ -263,6 +328,8 @@ class MotionEstimatorNode(CheckedParameters, Node):
             if self.estimator is not None:
                 self.estimator.reset()
         elif kind == 'kp':
+            with self._count_lock:
+                self._queued_frames -= 1
             self._last_input = time.monotonic()
             self._guarded(lambda: self._on_keypoints(item), item.header)
 
@@ -334,7 +401,8 @@ class MotionEstimatorNode(CheckedParameters, Node):
             self._publish_status(header, fr.success, fr.status, f'input {note}' if note else '')
 
     def _publish_status(self, header, ok: bool, reason: str, message: str) -> None:
-        self.counts[reason] = self.counts.get(reason, 0) + 1
+        with self._count_lock:                # callbacks (dropped) and the worker publish
+            self.counts[reason] = self.counts.get(reason, 0) + 1
         st = TrackingStatus()
         st.header = header
         st.success = bool(ok)
