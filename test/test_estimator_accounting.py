@@ -106,3 +106,33 @@ def test_a_dead_tracker_fails_frames_fast_and_tracking_resumes(tmp_path):
     assert dead['reasons']['motion/status'] == {'tracker_unavailable': n}, dead
     assert back['reasons']['motion/status'].get('ok', 0) >= 0.7 * n, back
     assert 'tracker down' in err and 'tracker back' in err
+
+
+def test_processes_mode_drains_until_the_estimator_is_done(tmp_path):
+    """`physguide run --processes`: a bag played 20 times faster than real time leaves the
+    estimator seconds of work when the player ends; the graph runs until it is done (drain_s is
+    only 0.5 s) and the recorder holds a status for every frame."""
+    from physguide_msgs.msg import TrackingStatus
+    bag = _bag(tmp_path / 'fast', 300)
+    body = str(SAMPLE_BODY)
+    nodes = ['bag_recorder', 'physics_tracker', 'motion_estimator', 'bag_player']
+    cfg = {'graph': {'name': 'drain', 'stop_when_finished': ['bag_player'], 'drain_s': 0.5, 'drain_max_s': 120.0,
+                     'nodes': [{'name': n, 'executable': n} for n in nodes]},
+           'bag_recorder': {'ros__parameters': {'output': str(tmp_path / 'out'), 'qos_depth': 1000,
+                                                'topics': ['motion/status']}},
+           'physics_tracker': {'ros__parameters': {'body': body}},
+           'motion_estimator': {'ros__parameters': {'body': body}},
+           'bag_player': {'ros__parameters': {'bag': str(bag), 'rate': 20.0, 'wait_for_subscribers': True,
+                                              'wait_for_topics': ['/keypoints', '/camera_info', '/motion/status'],
+                                              'topics': list(TOPICS)}}}
+    cfg['graph']['nodes'][2]['remappings'] = {'camera_pose': 'ground_truth/camera_pose'}
+    path = tmp_path / 'drain.yaml'
+    path.write_text(yaml.safe_dump(cfg))
+    from helpers import physguide
+    res = physguide('run', '--processes', '-c', str(path), timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    statuses = [deserialize_message(m.data, TrackingStatus)
+                for m in read_messages(tmp_path / 'out', ['/motion/status'])]
+    stamps = {(s.header.stamp.sec, s.header.stamp.nanosec) for s in statuses}
+    assert len(statuses) == len(stamps) == 300, (len(statuses), len(stamps))
+    assert 'drain_max_s' not in res.stderr

@@ -8,7 +8,7 @@ A graph file is YAML with one ``graph`` block and, per node, the usual
       namespace: ""                # optional namespace for every node
       stop_when_finished: [bag_player]   # optional: stop the graph once these nodes finish
       drain_s: 1.0                 # seconds the others keep running after that
-      drain_max_s: 60.0            # ... or, in one process, while a node is still busy, up to this
+      drain_max_s: 60.0            # ... or while a node is still busy (its queue not empty), up to this
       nodes:
         - name: bag_player         # node name (unique)
           executable: bag_player   # see physguide_bringup.registry.NODES
@@ -59,7 +59,7 @@ class GraphConfig:
     stop_when_finished: tuple[str, ...] = ()
     drain_s: float = 1.0
     source: str = '<memory>'
-    drain_max_s: float = 60.0     #: in one process, the drain waits for busy nodes up to this long
+    drain_max_s: float = 60.0     #: the drain waits for busy nodes up to this long (both run modes)
 
     def node(self, name: str) -> NodeEntry:
         for entry in self.nodes:

@@ -19,7 +19,7 @@ from typing import Callable
 
 import yaml
 
-from physguide_physics.node_runtime import ParameterError, create_node
+from physguide_physics.node_runtime import BUSY_FILE_ENV, ParameterError, create_node, read_busy
 
 from .graph import GraphConfig
 from .registry import load_class, lookup
@@ -110,8 +110,12 @@ def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
                         quiet_since = None
                     elif quiet_since is None:
                         quiet_since = now
-                    if ((quiet_since is not None and now - quiet_since >= min(SETTLE_S, graph.drain_s))
-                            or now >= drain_until - graph.drain_s + graph.drain_max_s):
+                    if quiet_since is not None and now - quiet_since >= min(SETTLE_S, graph.drain_s):
+                        break
+                    if now >= drain_until - graph.drain_s + graph.drain_max_s:
+                        left = {n.get_name(): getattr(n, 'pending_frames', lambda: 0)() for n in nodes
+                                if getattr(n, 'busy', lambda: False)()}
+                        _log(_drain_timeout_message(graph, left))
                         break
                 if not spinner.is_alive():
                     _log('the executor stopped unexpectedly; stopping the graph')
@@ -131,6 +135,13 @@ def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
             rclpy.try_shutdown()
 
 
+def _drain_timeout_message(graph: GraphConfig, left: dict) -> str:
+    """What a drain that hit ``drain_max_s`` left behind (node -> frames without an answer)."""
+    parts = ', '.join(f'{name} {n} frame{"s" if n != 1 else ""}' for name, n in left.items())
+    return (f'drain_max_s ({graph.drain_max_s:g} s) reached with nodes still busy: {parts or "?"} left '
+            'without an answer (raise graph.drain_max_s)')
+
+
 def node_command(graph: GraphConfig, name: str, params_dir: Path) -> list[str]:
     """The command line that runs node ``name`` of ``graph`` in its own process."""
     entry = graph.node(name)
@@ -146,16 +157,22 @@ def node_command(graph: GraphConfig, name: str, params_dir: Path) -> list[str]:
 
 
 def run_processes(graph: GraphConfig, popen: Callable = subprocess.Popen) -> int:
-    """Each node in its own OS process; this process supervises them."""
+    """Each node in its own OS process; this process supervises them. After the nodes of
+    ``stop_when_finished`` end and ``drain_s`` passes, the graph keeps running while a node
+    reports itself busy (its :class:`~physguide_physics.node_runtime.BusyReport` file), up to
+    ``drain_max_s``; a drain that times out says how many frames each busy node left."""
+    import os
     with _StopFlag() as stop, tempfile.TemporaryDirectory(prefix='physguide-run-') as tmp:
         procs: dict[str, subprocess.Popen] = {}
         code = EXIT_OK
         try:
+            busy_files = {entry.name: Path(tmp) / f'{entry.name}.busy' for entry in graph.nodes}
             for entry in graph.nodes:
-                procs[entry.name] = popen(node_command(graph, entry.name, Path(tmp)))
+                env = dict(os.environ, **{BUSY_FILE_ENV: str(busy_files[entry.name])})
+                procs[entry.name] = popen(node_command(graph, entry.name, Path(tmp)), env=env)
                 _log(f'started {entry.name} ({entry.executable}), pid {procs[entry.name].pid}')
             ended: set[str] = set()
-            drain_until = None
+            drain_until = quiet_since = None
             while not stop.event.is_set():
                 time.sleep(0.05)
                 for name, proc in procs.items():
@@ -177,7 +194,18 @@ def run_processes(graph: GraphConfig, popen: Callable = subprocess.Popen) -> int
                     _log(f'{", ".join(graph.stop_when_finished)} finished; stopping in {graph.drain_s:.1f} s')
                     drain_until = time.monotonic() + graph.drain_s
                 if drain_until is not None and time.monotonic() >= drain_until:
-                    break
+                    now = time.monotonic()
+                    state = {n: read_busy(f) for n, f in busy_files.items() if n not in ended}
+                    left = {n: pending for n, (busy, pending) in state.items() if busy}
+                    if left:
+                        quiet_since = None
+                    elif quiet_since is None:
+                        quiet_since = now
+                    if quiet_since is not None and now - quiet_since >= min(SETTLE_S, graph.drain_s):
+                        break
+                    if now >= drain_until - graph.drain_s + graph.drain_max_s:
+                        _log(_drain_timeout_message(graph, left))
+                        break
                 if len(ended) == len(procs):
                     break
             if stop.signum is not None:

@@ -93,6 +93,55 @@ def create_node(node_cls, **node_kwargs):
     return node
 
 
+#: Environment variable naming the file where a node process reports whether it is still busy
+#: (for the graph runner's drain in ``--processes`` mode).
+BUSY_FILE_ENV = 'PHYSGUIDE_BUSY_FILE'
+
+
+class BusyReport:
+    """Writes ``<busy 0|1> <pending frames>`` of a node with ``busy()`` (and optionally
+    ``pending_frames()``) to the file named by :data:`BUSY_FILE_ENV`, at most every 0.1 s; a
+    process runner reads it to drain until every node's queue is empty."""
+
+    def __init__(self, node, path: str | None = None):
+        import os
+        self.node = node
+        self.path = path if path is not None else os.environ.get(BUSY_FILE_ENV, '')
+        self._last = 0.0
+        self._state = None
+
+    def update(self, force: bool = False) -> None:
+        import os
+        import time
+        if not self.path or not hasattr(self.node, 'busy'):
+            return
+        now = time.monotonic()
+        if not force and now - self._last < 0.1:
+            return
+        self._last = now
+        pending = getattr(self.node, 'pending_frames', lambda: 0)()
+        state = f'{int(bool(self.node.busy()))} {int(pending)}\n'
+        if state == self._state:
+            return
+        tmp = f'{self.path}.tmp'
+        try:
+            with open(tmp, 'w') as fh:
+                fh.write(state)
+            os.replace(tmp, self.path)
+            self._state = state
+        except OSError:
+            pass
+
+
+def read_busy(path) -> tuple[bool, int]:
+    """(busy, pending frames) from a :class:`BusyReport` file; (False, 0) when there is none."""
+    try:
+        busy, pending = open(path).read().split()
+        return busy == '1', int(pending)
+    except (OSError, ValueError):
+        return False, 0
+
+
 def run_node(node_cls, args=None, label: str | None = None, **node_kwargs) -> int:
     """Spin one node until Ctrl-C / SIGTERM, or until it sets ``node.finished``.
 
@@ -114,9 +163,11 @@ def run_node(node_cls, args=None, label: str | None = None, **node_kwargs) -> in
             executor = SingleThreadedExecutor()
             executor.add_node(node)
             finished = getattr(node, 'finished', None)
+            report = BusyReport(node)
             try:
                 while rclpy.ok() and not (finished is not None and finished.is_set()):
                     executor.spin_once(timeout_sec=0.1)
+                    report.update()
             finally:
                 code = int(getattr(node, 'exit_code', 0) or 0)
                 executor.remove_node(node)

@@ -285,6 +285,11 @@ class MotionEstimatorNode(CheckedParameters, Node):
         return (self._queue.unfinished_tasks > 0 or self._flushing.is_set() or bool(self._waiting)
                 or (self.estimator is not None and self.estimator.pending > 0))
 
+    def pending_frames(self) -> int:
+        """Input frames without a status yet: queued, waiting for camera_info, or not yet final."""
+        return (self._queued_frames + len(self._waiting)
+                + (self.estimator.pending if self.estimator is not None else 0))
+
     def destroy_node(self):
         self._stop.set()
         self._queue.put(('stop', None))
