@@ -9,6 +9,7 @@ find_package(geometry_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Keypoints2D.msg"
+  "msg/Keypoints3D.msg"
   "msg/HumanMotion.msg"
   "msg/Contact.msg"
   "msg/ContactArray.msg"

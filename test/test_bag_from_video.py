@@ -48,7 +48,7 @@ def test_cli_writes_one_image_camera_info_and_keypoints_per_frame(video, tmp_pat
     assert res.returncode == 0, res.stderr[-3000:]
     assert f'{FRAMES} frames of {W}x{H}' in res.stdout
     counts = {t.name: t.count for t in bag_info(out).topics}
-    assert counts == {'/image': FRAMES, '/camera_info': FRAMES, '/keypoints': FRAMES}
+    assert counts == {'/image': FRAMES, '/camera_info': FRAMES, '/keypoints': FRAMES, '/keypoints/world': FRAMES}
     images, infos, kps = (_decode(out, t) for t in ('/image', '/camera_info', '/keypoints'))
     want = [round(k * 1e9 / FPS) for k in range(FRAMES)]
     for msgs in (images, infos, kps):
@@ -69,6 +69,13 @@ def test_cli_writes_one_image_camera_info_and_keypoints_per_frame(video, tmp_pat
     assert np.all((nose > 60) & (nose < 200))
     assert 20 < nose[-1] - nose[0] < 60                                    # 44 px of motion
     assert 'with a person' in res.stdout and f'({FRAMES} with a person)' in res.stdout
+    # the detector's own 3D of the same frames: metric, origin between the hips, same stamps
+    worlds = _decode(out, '/keypoints/world')
+    assert [_stamp_ns(m) for m in worlds] == [_stamp_ns(m) for m in kps]
+    for m in worlds:
+        xyz = np.array([m.x, m.y, m.z]).T
+        assert m.person_id == 0 and m.layout == 'coco17' and xyz.shape == (17, 3) and len(m.confidence) == 17
+        assert np.abs(xyz[11:13].mean(axis=0)).max() < 0.05 and xyz[0, 1] < xyz[11, 1] - 0.3
 
 
 def test_fps_override_max_frames_sqlite_and_camera_yaml(video, tmp_path):
@@ -86,7 +93,7 @@ def test_fps_override_max_frames_sqlite_and_camera_yaml(video, tmp_path):
     assert list(infos[0].k) == [300.0, 0, 161.5, 0, 302.0, 119.5, 0, 0, 1]
     assert list(infos[0].d) == [0.1, -0.05, 0, 0, 0]
     assert list(infos[0].p) == [300.0, 0, 161.5, 0, 0, 302.0, 119.5, 0, 0, 0, 1, 0]
-    assert '/keypoints' not in {t.name for t in bag_info(out).topics}
+    assert not {'/keypoints', '/keypoints/world'} & {t.name for t in bag_info(out).topics}
 
 
 def test_mp4_frame_times(tmp_path):
@@ -175,7 +182,7 @@ graph:
 bag_recorder:
   ros__parameters:
     output: {out}
-    topics: [detected, keypoints/detector_status]
+    topics: [detected, keypoints/detector_status, keypoints/world]
 bag_player:
   ros__parameters:
     bag: {bag}
@@ -194,6 +201,13 @@ keypoint_detector:
         _decode(bag, '/keypoints')
     assert [_stamp_ns(m) for m in detected] == [_stamp_ns(m) for m in status] == [_stamp_ns(m) for m in offline]
     assert len(detected) == FRAMES and {m.reason for m in status} == {'ok'}
+    # the 3D keypoints round trip: node -> DDS -> recorder's bag, equal to from-video's
+    worlds, offline_worlds = _decode(out, '/keypoints/world'), _decode(bag, '/keypoints/world')
+    assert [_stamp_ns(m) for m in worlds] == [_stamp_ns(m) for m in offline_worlds] == [_stamp_ns(m) for m in offline]
+    for live, pre in zip(worlds, offline_worlds):
+        assert live.person_id == pre.person_id == 0 and live.source == pre.source
+        for axis in ('x', 'y', 'z', 'confidence'):
+            np.testing.assert_allclose(getattr(live, axis), getattr(pre, axis), atol=1e-4)
     for live, pre in zip(detected, offline):
         assert (live.image_width, live.image_height) == (W, H)
         np.testing.assert_allclose(live.x, pre.x, atol=1e-3)

@@ -4,6 +4,8 @@ import json
 import subprocess
 import sys
 
+import numpy as np
+
 from helpers import start_physguide, stop
 
 # Publishes, 0.1 s apart (sensor-data QoS, as a camera driver does), images with stamps 10, 11, ...:
@@ -16,16 +18,17 @@ import numpy as np, rclpy
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from skimage import data
-from physguide_msgs.msg import Keypoints2D, TrackingStatus
+from physguide_msgs.msg import Keypoints2D, Keypoints3D, TrackingStatus
 
 rclpy.init()
 node = rclpy.create_node('detector_test_client')
 pub = node.create_publisher(Image, 'image', qos_profile_sensor_data)
 info_pub = node.create_publisher(CameraInfo, 'camera_info', qos_profile_sensor_data)
-kps, statuses = [], []
+kps, statuses, worlds = [], [], []
 reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 node.create_subscription(Keypoints2D, 'keypoints', kps.append, reliable)
 node.create_subscription(TrackingStatus, 'keypoints/detector_status', statuses.append, reliable)
+node.create_subscription(Keypoints3D, 'keypoints/world', worlds.append, reliable)
 
 def spin_until(pred, timeout):
     deadline = time.monotonic() + timeout
@@ -61,12 +64,14 @@ for _ in range(3):
     info_pub.publish(info)
     spin_until(lambda: False, 0.1)
 pub.publish(image(16, astro, 'rgb8'))
-spin_until(lambda: len(kps) >= 7 and len(statuses) >= 7, 60)
+spin_until(lambda: len(kps) >= 7 and len(statuses) >= 7 and len(worlds) >= 7, 60)
 spin_until(lambda: False, 0.5)                 # nothing more may arrive
 print(json.dumps({
     'kps': [dict(sec=m.header.stamp.sec, frame=m.header.frame_id, layout=m.layout, pid=m.person_id,
                  x=list(m.x), y=list(m.y), c=list(m.confidence), w=m.image_width, h=m.image_height) for m in kps],
-    'status': [dict(sec=m.header.stamp.sec, ok=m.success, reason=m.reason, msg=m.message) for m in statuses]}))
+    'status': [dict(sec=m.header.stamp.sec, ok=m.success, reason=m.reason, msg=m.message) for m in statuses],
+    'world': [dict(sec=m.header.stamp.sec, layout=m.layout, pid=m.person_id, x=list(m.x), y=list(m.y), z=list(m.z),
+                   c=list(m.confidence), source=m.source) for m in worlds]}))
 node.destroy_node()
 rclpy.shutdown()
 '''
@@ -121,6 +126,20 @@ def test_every_image_gets_one_keypoints_and_one_status(tmp_path):
     assert (m['w'], m['h']) == (1024, 1024)
     assert abs(m['x'][0] - 2 * kps[10]['x'][0]) < 1e-2 and abs(m['y'][0] - 2 * kps[10]['y'][0]) < 1e-2
     assert 'bad_encoding' in err and 'yuv422' in err                       # logged
+    # the detector's own 3D (MediaPipe world landmarks): one per image, metric and hip-centred
+    world = {m['sec']: m for m in got['world']}
+    assert [m['sec'] for m in got['world']] == list(range(10, 17))
+    for sec in (10, 11, 12, 16):
+        m = world[sec]
+        assert m['pid'] == 0 and m['layout'] == 'coco17' and 'world landmarks' in m['source']
+        xyz = np.array([m['x'], m['y'], m['z']]).T
+        assert xyz.shape == (17, 3) and np.isfinite(xyz).all()
+        assert np.abs(xyz[11:13].mean(axis=0)).max() < 0.05               # origin between the hips
+        assert xyz[0, 1] < xyz[11, 1] - 0.3                               # the nose above the hips (y down), metres
+        assert 0.1 < np.linalg.norm(xyz[5] - xyz[6]) < 0.6                # shoulder width in metres
+    np.testing.assert_allclose(world[11]['x'], world[10]['x'])             # bgr8: the same picture
+    for sec in (13, 14, 15):
+        assert world[sec]['pid'] == -1 and world[sec]['x'] == []
 
 
 def test_a_model_the_wheel_does_not_ship_is_refused_at_start(tmp_path):

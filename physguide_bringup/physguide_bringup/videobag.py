@@ -3,7 +3,8 @@
 Every decoded frame becomes one ``/image`` (sensor_msgs/Image, rgb8) and one
 ``/camera_info`` (sensor_msgs/CameraInfo) with the same stamp, and, on request,
 one ``/keypoints`` (physguide_msgs/Keypoints2D, COCO-17; empty when nobody is
-seen) from the detector core that the ``keypoint_detector`` node runs.
+seen) and one ``/keypoints/world`` (physguide_msgs/Keypoints3D: the detector's own 3D,
+MediaPipe's world landmarks) from the detector core that the ``keypoint_detector`` node runs.
 
 Stamps are the video's frame times: ``start`` plus the frame's presentation
 time (OpenCV's ``CAP_PROP_POS_MSEC``) less the first frame's, so the first
@@ -32,7 +33,9 @@ from .bagio import BagWriter, typestore
 
 DEFAULT_FOV_DEG = 60.0
 TOPICS = {'/image': 'sensor_msgs/msg/Image', '/camera_info': 'sensor_msgs/msg/CameraInfo',
-          '/keypoints': 'physguide_msgs/msg/Keypoints2D'}
+          '/keypoints': 'physguide_msgs/msg/Keypoints2D', '/keypoints/world': 'physguide_msgs/msg/Keypoints3D'}
+#: the topics only a bag with keypoints has
+_DETECTOR_TOPICS = ('/keypoints', '/keypoints/world')
 
 
 class VideoBagError(RuntimeError):
@@ -278,7 +281,7 @@ def _write(cap, out: Path, storage, fps, camera, fov_deg, detector, max_frames, 
     try:
         with bag:
             for topic, msgtype in TOPICS.items():
-                if topic != '/keypoints' or detector is not None:
+                if topic not in _DETECTOR_TOPICS or detector is not None:
                     bag.add_topic(topic, msgtype)
             for k, t, bgr in read_frames(cap, fps, max_frames):
                 if stop:
@@ -318,6 +321,13 @@ def _write(cap, out: Path, storage, fps, camera, fov_deg, detector, max_frames, 
                         header=header, layout='coco17', person_id=person, x=x, y=y, confidence=c,
                         image_width=width, image_height=height)
                     bag.write('/keypoints', t_ns, store.serialize_cdr(msg, TOPICS['/keypoints']))
+                    world = detector.last_world if kp is not None else None
+                    wx, wy, wz, wc = ((world[:, i].astype(np.float32) for i in range(4)) if world is not None
+                                      else (np.zeros(0, np.float32),) * 4)
+                    msg3 = T['physguide_msgs/msg/Keypoints3D'](
+                        header=header, layout='coco17', person_id=person if world is not None else -1,
+                        x=wx, y=wy, z=wz, confidence=wc, source='mediapipe_pose world landmarks')
+                    bag.write('/keypoints/world', t_ns, store.serialize_cdr(msg3, TOPICS['/keypoints/world']))
                 n += 1
                 last_t = t
                 bar.update(1)

@@ -46,3 +46,32 @@ def empty_keypoints_msg(header, image_size):
     msg.person_id = -1
     msg.image_width, msg.image_height = int(image_size[0]), int(image_size[1])
     return msg
+
+
+def world_to_keypoints3d_msg(header, world: np.ndarray | None, person_id: int = 0,
+                             source: str = 'mediapipe_pose world landmarks'):
+    """(17, 4) COCO-17 x, y, z (m, person-centred, camera axes), confidence + header ->
+    Keypoints3D; ``None`` gives the explicit 'no person' message (empty arrays, person_id -1)."""
+    from physguide_msgs.msg import Keypoints3D
+    msg = Keypoints3D()
+    msg.header = header
+    msg.layout = 'coco17'
+    msg.source = source
+    if world is None:
+        msg.person_id = -1
+        return msg
+    w = np.asarray(world, dtype=np.float32)
+    if w.shape != (17, 4):
+        raise ValueError(f'world keypoints must be (17, 4), got {w.shape}')
+    msg.person_id = int(person_id)
+    msg.x, msg.y, msg.z, msg.confidence = (w[:, i].tolist() for i in range(4))
+    return msg
+
+
+def keypoints3d_msg_to_array(msg) -> np.ndarray | None:
+    """Keypoints3D -> (17, 4) float64 x, y, z, confidence; None for a 'no person' message or
+    arrays of the wrong length."""
+    arrays = [np.asarray(getattr(msg, k), dtype=np.float64) for k in ('x', 'y', 'z', 'confidence')]
+    if msg.person_id < 0 or any(len(a) != 17 for a in arrays):
+        return None
+    return np.stack(arrays, axis=1)

@@ -76,6 +76,9 @@ class Detector(ABC):
 
     #: keypoint layout of :meth:`detect`'s result (always COCO-17 here; the wire layout)
     layout = 'coco17'
+    #: (17, 4) COCO-17 3D keypoints of the last :meth:`detect` (x, y, z in metres, person-centred,
+    #: camera axes, and confidence) when the detector estimates them; None otherwise
+    last_world: np.ndarray | None = None
 
     @abstractmethod
     def detect(self, rgb: np.ndarray) -> np.ndarray | None:
@@ -167,9 +170,18 @@ class MediaPipePoseDetector(Detector):
             raise ImageError('bad_image', f'expected an (H, W, 3) uint8 RGB image, got {rgb.dtype} {rgb.shape}')
         if self._pose is None:
             raise DetectorError('detector is closed')
+        self.last_world = None
         result = self._pose.process(np.ascontiguousarray(rgb))
         if result.pose_landmarks is None:
             return None
+        if result.pose_world_landmarks is not None:
+            # metric, origin between the hips, x right, y down, z away from the camera
+            world = np.array([(p.x, p.y, p.z, p.visibility) for p in result.pose_world_landmarks.landmark],
+                             dtype=np.float64)
+            world[:, 3] = np.clip(np.nan_to_num(world[:, 3], nan=0.0), 0.0, 1.0)
+            xyz = to_coco17('mediapipe33', world[:, :3])
+            conf = to_coco17('mediapipe33', np.column_stack([world[:, 3], world[:, 3], world[:, 3]]))[:, 0]
+            self.last_world = np.column_stack([xyz, conf])
         height, width = rgb.shape[:2]
         lm = np.array([(p.x, p.y, p.visibility) for p in result.pose_landmarks.landmark], dtype=np.float64)
         lm[:, 0] *= width                                  # normalized [0, 1] -> pixels

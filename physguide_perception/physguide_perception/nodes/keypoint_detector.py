@@ -9,6 +9,10 @@ inside the mediapipe wheel) and publishes, for every image it receives:
   header): the person's keypoints in pixels with confidences; an explicit
   empty message (no keypoints, ``person_id`` -1) when there is no person or the
   image cannot be used;
+* ``keypoints/world`` (physguide_msgs/Keypoints3D, the image's header): the
+  detector's own 3D estimate of the same person (MediaPipe's world landmarks:
+  metric, origin between the hips, camera axes), or the explicit empty message;
+  ``publish_world`` false turns it off;
 * ``keypoints/detector_status`` (physguide_msgs/TrackingStatus, the image's
   header): reason ``ok``, ``no_person``, ``bad_encoding`` (an encoding other
   than rgb8, bgr8, mono8), ``bad_image`` (size, step and data disagree) or
@@ -33,9 +37,10 @@ from physguide_physics.node_runtime import CheckedParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 
-from physguide_msgs.msg import Keypoints2D, TrackingStatus
+from physguide_msgs.msg import Keypoints2D, Keypoints3D, TrackingStatus
 
-from ..conversions import coco17_to_keypoints_msg, empty_keypoints_msg, image_msg_to_rgb, stamp_to_ns
+from ..conversions import (coco17_to_keypoints_msg, empty_keypoints_msg, image_msg_to_rgb, stamp_to_ns,
+                           world_to_keypoints3d_msg)
 from ..detector import DETECTORS, DetectorError, ImageError, make_detector
 
 _UNIT = [FloatingPointRange(from_value=0.0, to_value=1.0)]
@@ -70,6 +75,9 @@ class KeypointDetectorNode(CheckedParameters, Node):
             integer_range=[IntegerRange(from_value=1, to_value=1000)], read_only=True))
         d('qos_depth', 100, ParameterDescriptor(description='keypoints and status queue depth (reliable)',
                                                 read_only=True))
+        d('publish_world', True, ParameterDescriptor(
+            description='also publish the detector\'s 3D keypoints (keypoints/world) for every image',
+            read_only=True))
         p = self.get_parameter
         settings = dict(static_image_mode=bool(p('static_image_mode').value),
                         model_complexity=int(p('model_complexity').value),
@@ -88,6 +96,8 @@ class KeypointDetectorNode(CheckedParameters, Node):
         # discover and subscribe to the outputs
         self._pub = self.create_publisher(Keypoints2D, 'keypoints', out_qos)
         self._status = self.create_publisher(TrackingStatus, 'keypoints/detector_status', out_qos)
+        self._world = (self.create_publisher(Keypoints3D, 'keypoints/world', out_qos)
+                       if p('publish_world').value else None)
         self.detector = make_detector(str(p('detector').value), **settings)   # DetectorError: node fails to start
         self.create_subscription(Image, 'image', self._on_image, image_qos)
         self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info, image_qos)
@@ -132,6 +142,9 @@ class KeypointDetectorNode(CheckedParameters, Node):
             self._pub.publish(coco17_to_keypoints_msg(msg.header, keypoints, out_size, person_id=0))
         else:
             self._pub.publish(empty_keypoints_msg(msg.header, out_size))
+        if self._world is not None:
+            world = self.detector.last_world if keypoints is not None else None
+            self._world.publish(world_to_keypoints3d_msg(msg.header, world, person_id=0))
         status = TrackingStatus()
         status.header = msg.header
         status.success = reason == 'ok'
