@@ -82,7 +82,8 @@ class TrackResult:
     qpos: np.ndarray                 #: (N, nq) simulated generalized coordinates
     joints: np.ndarray               #: (N, 24, 3) simulated joint sites (world, m)
     success: np.ndarray              #: (N,) bool
-    error: np.ndarray                #: (N,) mean joint distance to the reference (m)
+    error: np.ndarray                #: (N,) mean joint distance to the reference (m); for a failed frame the
+                                     #: distance that failed it (before the re-seed); -1 when unstable
     reasons: list                    #: (N,) 'ok', 'tracking_error', 'fall', 'unstable', 'invalid_reference'
     contacts: list                   #: (N,) lists of ContactInfo, one per monitored body
     resets: int                      #: resets in this window
@@ -399,8 +400,7 @@ class Tracker:
                 d.warning[mj.mjtWarning.mjWARN_BADQACC].number = 0
                 self.seed_state_from(ref[k], ref_qvel[k])
                 resets += 1
-                sites = ref_sites
-                err = float(np.linalg.norm(self._sites(d) - ref_sites, axis=1).mean())
+                sites = ref_sites       # err stays the error that failed the frame, not the re-seeded one
             out_q[k] = d.qpos
             out_j[k] = sites if reason != 'unstable' else ref_sites
             errors[k] = err if np.isfinite(err) else -1.0

@@ -69,6 +69,20 @@ def test_bad_references_are_reported_not_raised(standing):
         tr.simulate(np.zeros((3, 5)))
 
 
+def test_a_failed_frame_reports_the_error_that_failed_it(standing):
+    """A reference that runs away sideways at 4 m/s: the character falls behind, the frames that fail
+    report their distance (above fail_error), not the re-seeded character's near-zero one."""
+    hum, tr = standing
+    tr._committed = None
+    ref = np.tile(hum.rest_qpos(), (60, 1))
+    ref[20:, 1] += np.arange(40) * 4.0 / 30.0
+    res = tr.simulate(ref, commit=0)
+    failed = [i for i, r in enumerate(res.reasons) if r == 'tracking_error']
+    assert failed and res.resets == len(failed)
+    assert all(res.error[i] > tr.config.fail_error for i in failed), res.error[failed]
+    assert all(res.error[i] < tr.config.fail_error for i in range(60) if res.success[i])
+
+
 def test_resimulation_is_deterministic_and_commits(standing):
     hum, tr = standing
     tr._committed = None
