@@ -87,7 +87,10 @@ def _clip_job(args):
     gt_joints, gt_coco, _ = kin(gt_q, lowest=True)
     rng = np.random.default_rng(seed)
     height = float(json.loads(Path(body_json).read_text())['height'])
-    camera = camera_sampler(cameras).sample(rng, gt_q[0, :3], person_height=height)
+    sampler = camera_sampler(cameras)
+    kind = sampler.sample_kind(rng) if hasattr(sampler, 'sample_kind') else cameras
+    kw = {'kind': kind} if hasattr(sampler, 'sample_kind') else {}
+    camera = sampler.sample(rng, gt_q[0, :3], person_height=height, **kw)
     obs = observe(gt_coco, camera, rng, DetectorErrorModel())
     tracker = Tracker(hum, TrackerConfig())
     out = {}
@@ -107,7 +110,10 @@ def _clip_job(args):
         joints, _, lowest = kin(q, lowest=True)
         out[row.name] = {'joints': joints, 'lowest': lowest, 'have': have,
                          'success': np.array([fr.success for fr in frames]), 'wall': wall}
-    return {'clip': Path(clip_path).stem, 'gt_joints': gt_joints, 'contacts': clip['contacts'], 'rows': out}
+    return {'clip': Path(clip_path).stem, 'gt_joints': gt_joints, 'contacts': clip['contacts'], 'rows': out,
+            'camera': {'kind': kind, 'width': camera.width, 'height': camera.height,
+                       'fov_deg': float(np.degrees(2 * np.arctan(camera.width / (2 * camera.fx)))),
+                       'camera_height_m': float(camera.position[2])}}
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -188,8 +194,13 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
     for group in sorted(set(group_of.values())):
         part = [r for r in results if group_of[r['clip']] == group]
         by_activity[group] = {'clips': len(part), 'rows': {row.name: _aggregate(part, row) for row in rows}}
+    by_camera = {}
+    for kind in sorted({r['camera']['kind'] for r in results}):
+        part = [r for r in results if r['camera']['kind'] == kind]
+        by_camera[kind] = {'clips': len(part), 'rows': {row.name: _aggregate(part, row) for row in rows}}
     report = {'split': split, 'clips': [r['clip'] for r in results], 'seed': seed, 'cameras': cameras,
-              'rows': table, 'activities': by_activity, 'activity_of': group_of,
+              'rows': table, 'activities': by_activity, 'activity_of': group_of, 'camera_kinds': by_camera,
+              'camera_of': {r['clip']: r['camera'] for r in results},
               'estimator': {'window': rows[0].config.window, 'stride': rows[0].config.stride,
                             'lookahead': rows[0].config.lookahead, 'min_frames': rows[0].config.min_frames,
                             'smooth': rows[0].config.smooth, 'smooth_root': rows[0].config.smooth_root,
@@ -223,12 +234,13 @@ def _aggregate(results: list, row: Row) -> dict:
     return agg
 
 
-def format_activities(report: dict) -> str:
-    """PA-MPJPE (mm) and success per activity group, one column per row."""
+def format_activities(report: dict, key: str = 'activities', label: str = 'activity') -> str:
+    """PA-MPJPE (mm) and success per activity group (or per camera kind: ``key`` 'camera_kinds'),
+    one column per row."""
     names = [r['row'] for r in report['rows']]
-    head = f'{"activity":<24}{"clips":>6}{"frames":>8}' + ''.join(f'{f"({i + 1})":>16}' for i in range(len(names)))
+    head = f'{label:<24}{"clips":>6}{"frames":>8}' + ''.join(f'{f"({i + 1})":>16}' for i in range(len(names)))
     lines = [head, '-' * len(head)]
-    for group, part in report.get('activities', {}).items():
+    for group, part in report.get(key, {}).items():
         first = part['rows'][names[0]]
         cells = []
         for r in report['rows']:
@@ -239,7 +251,7 @@ def format_activities(report: dict) -> str:
             cells.append(f'{cell:>16}')
         lines.append(f'{group[:24]:<24}{part["clips"]:>6}{first["frames_with_pose"]:>8}' + ''.join(cells))
     lines += [f'({i + 1}) {n}' for i, n in enumerate(names)]
-    lines.append('PA-MPJPE in mm (and success for rows with physics), per activity group of the clips')
+    lines.append(f'PA-MPJPE in mm (and success for rows with physics), per {label} of the clips')
     return '\n'.join(lines)
 
 

@@ -52,6 +52,9 @@ def test_eval_smoke_on_both_held_out_splits(data, tmp_path, split, groups):
     w = np.array([p['rows'][enc['row']]['frames_with_pose'] for p in report['activities'].values()], float)
     pa = np.array([p['rows'][enc['row']]['pa_mpjpe'] for p in report['activities'].values()])
     assert enc['pa_mpjpe'] == pytest.approx(float(np.average(pa, weights=w)), rel=1e-6)
+    assert set(report['camera_kinds']) == {'handheld'} and report['camera_kinds']['handheld']['clips'] == 2
+    cams = report['camera_of'].values()
+    assert {c['kind'] for c in cams} == {'handheld'} and all(1.2 <= c['camera_height_m'] <= 1.8 for c in cams)
     assert 'stance' in res.stdout and 'activity' in res.stdout
 
 

@@ -44,7 +44,9 @@ def cmd_eval(args) -> int:
             return bad
     rows = ablation_rows(args.best_s, base)
     if args.rows:
-        rows = [r for r in rows if any(k in r.name for k in args.rows)]
+        # a key that is a whole row name picks that row only; any other key, every row containing it
+        names = {r.name for r in rows}
+        rows = [r for r in rows if any(k == r.name or (k not in names and k in r.name) for k in args.rows)]
     try:
         report = evaluate(data, split, rows, seed=args.seed, models_dir=args.models, workers=args.workers,
                           clips=args.clips, progress=not args.no_progress, plots=args.plots, cameras=args.cameras)
@@ -54,6 +56,9 @@ def cmd_eval(args) -> int:
     if len(report['activities']) > 1:
         print()
         print(format_activities(report))
+    if len(report['camera_kinds']) > 1:
+        print()
+        print(format_activities(report, 'camera_kinds', 'camera kind'))
     if args.plots:
         print(f'plots: {args.plots}/<clip>.png')
     if args.json:
@@ -76,7 +81,9 @@ def add_arguments(sub) -> None:
                                'pa_mpjpe, root_error, e_s, sigma_s, accel_error, foot_skating, penetration, '
                                'floating, stance_ankle (mm; e_s and skating mm/frame, accel mm/frame^2), success '
                                '(0-1, NaN without physics), fps, physics, steps, guided, gradient; cameras; '
-                               'activities{group: {clips, rows{row: metrics}}}; activity_of{clip: group}.')
+                               'activities{group: {clips, rows{row: metrics}}}; activity_of{clip: group}; '
+                               'camera_kinds{kind: {clips, rows}}; camera_of{clip: {kind, width, height, fov_deg, '
+                               'camera_height_m}}.')
     ev.add_argument('--split', default='test', choices=('train', 'val', 'test', 'unseen', 'all'), help='default test')
     ev.add_argument('--data', default='build/data', help='built data set (default build/data)')
     ev.add_argument('--mocap', help='a folder of BVH / ASF-AMC files to build (into --work) and score instead')
@@ -84,7 +91,8 @@ def add_arguments(sub) -> None:
     ev.add_argument('--models', help='ONNX model folder (default: the shipped models)')
     ev.add_argument('--json', help='also write the report to this JSON file')
     ev.add_argument('--plots', help='folder for per-clip plots (foot heights and contacts, joint error)')
-    ev.add_argument('--rows', nargs='+', help='only rows whose name contains one of these')
+    ev.add_argument('--rows', nargs='+', help='only these rows: a whole row name picks that row, any other text '
+                    'every row whose name contains it')
     ev.add_argument('--clips', nargs='+', help='only clips whose id contains one of these')
     ev.add_argument('--best-s', type=int, default=1, help='s for the no-gradient and T rows (default 1)')
     ev.add_argument('--stride', type=int, help='estimator stride in every row (default: the node\'s, 2)')
