@@ -19,6 +19,10 @@ When the tracker fails (not there, or no answer within ``track_timeout_s``), the
 estimate get ``tracker_unavailable`` and later frames get it at once, without waiting, until the
 tracker's service is back (it is probed every ``tracker_retry_s``); then tracking resumes.
 
+Keypoints are undistorted with the camera_info's distortion model (``plumb_bob``,
+``rational_polynomial`` or ``equidistant``; :mod:`physguide_perception.undistort`) before they
+are used, so the estimator's pinhole camera sees them where an ideal lens would have put them.
+
 Camera pose in the world (z up, floor at z = 0): parameters ``camera_height``,
 ``camera_pitch_deg`` (down positive), ``camera_roll_deg`` and ``camera_yaw_deg``; the camera
 stands at the world's x-y origin looking along +x turned by the yaw. A message on
@@ -59,6 +63,7 @@ from ..keypoints import CheckConfig, check_frame
 from ..motion import MotionError, camera_from_info, camera_pose_from_parameters
 from ..runtime import DEFAULT_MODELS, MotionModels
 from ..sampling import EstimatorConfig, SamplerConfig, SlidingWindowEstimator, TrackOutcome
+from ..undistort import DistortionError, has_distortion, undistort_pixels
 
 
 class ServiceTracker:
@@ -262,7 +267,8 @@ class MotionEstimatorNode(CheckedParameters, Node):
                              f'lost_messages: {n} keypoint messages lost in transport ({info.total_count} in all)')
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
-        info = {'k': list(msg.k), 'width': msg.width, 'height': msg.height}
+        info = {'k': list(msg.k), 'width': msg.width, 'height': msg.height, 'd': list(msg.d),
+                'distortion_model': msg.distortion_model}
         self._queue.put(('camera', info))
 
     def _on_camera_pose(self, msg: PoseStamped) -> None:
@@ -364,6 +370,17 @@ class MotionEstimatorNode(CheckedParameters, Node):
         else:
             self.estimator.set_camera(camera)
 
+    def _undistort(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        info = self._camera_info
+        if info is None or not has_distortion(info.get('d')) or len(x) != len(y):
+            return x, y
+        try:
+            uv = undistort_pixels(np.stack([x, y], -1), info['k'], info['d'], info.get('distortion_model') or 'plumb_bob')
+        except DistortionError as err:
+            self.get_logger().error(f'keypoints used as they are: {err}', throttle_duration_sec=5.0)
+            return x, y
+        return uv[:, 0], uv[:, 1]
+
     def _on_keypoints(self, msg: Keypoints2D) -> None:
         x, y, c, size, stamp = keypoints_msg_to_arrays(msg)
         # the estimator's own thresholds: a frame it would not use is reported as such here
@@ -386,7 +403,8 @@ class MotionEstimatorNode(CheckedParameters, Node):
     def _push(self, msg: Keypoints2D, verdict) -> None:
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if verdict.ok:
-            kp = verdict.keypoints
+            kp = np.array(verdict.keypoints, dtype=np.float64)
+            kp[:, 0], kp[:, 1] = self._undistort(kp[:, 0], kp[:, 1])       # camera_info is known here
         else:
             # no usable detection: the frame keeps its place in time and is filled in from its
             # neighbours; its status says why
