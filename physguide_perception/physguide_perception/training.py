@@ -106,7 +106,7 @@ class DenoiserTrainConfig:
     rollout_after: float = 0.33      #: share of the epochs trained unguided before the rollout
     rollout_steps: int = 5           #: T of the rolled-out schedule (the estimator's default)
     rollout_guided: tuple = (1, 1, 1, 2, 3)  #: s drawn from these per window (1 is the default)
-    epochs: int = 60
+    epochs: int = 40
     batch: int = 64
     lr: float = 1e-3
     weight_decay: float = 1e-5

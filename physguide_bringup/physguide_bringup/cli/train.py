@@ -116,7 +116,7 @@ def add_arguments(sub) -> None:
                                      'mix these guided samples with unguided ones. Writes denoiser.pt, '
                                      'denoiser.json, denoiser_log.csv and denoiser_loss.png to --out.')
     cameras = ('users', 'tripod', 'handheld', 'elevated', 'low', 'classic')    # synth.CAMERA_CHOICES
-    for t, epochs, seed, n_val in ((te, 40, 0, 1024), (td, 60, 1, 512)):
+    for t, epochs, seed, n_val in ((te, 40, 0, 1024), (td, 40, 1, 512)):
         t.add_argument('--data', default='build/data', help='built data set (default build/data)')
         t.add_argument('--out', '-o', default='build/models', help='checkpoint folder (default build/models)')
         t.add_argument('--epochs', type=int, default=epochs, help=f'epochs (default {epochs})')
