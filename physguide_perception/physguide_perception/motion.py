@@ -82,6 +82,41 @@ def camera_pose_from_parameters(height: float, pitch_deg: float = 0.0, roll_deg:
     return rot, np.array([0.0, 0.0, float(height)])
 
 
+def camera_pose_from_extrinsics(rotation, translation) -> tuple[np.ndarray, np.ndarray] | None:
+    """World -> camera rotation and camera position from OpenCV-style extrinsics
+    (``x_cam = R x_world + t``, world z up): ``rotation`` a Rodrigues vector (3 values), a quaternion
+    w x y z (4) or a row-major matrix (9); ``translation`` 3 values. None when neither is given
+    (empty or the single placeholder 0.0); MotionError for other sizes or a matrix that is not a
+    rotation."""
+    r = np.asarray(rotation, dtype=np.float64).ravel()
+    t = np.asarray(translation, dtype=np.float64).ravel()
+    given = lambda a: a.size > 1  # noqa: E731
+    if not given(r) and not given(t):
+        return None
+    if not given(r) or t.size != 3:
+        raise MotionError(f'camera extrinsics need a rotation (3, 4 or 9 values) and a translation (3 values); got '
+                          f'{r.size} and {t.size} values')
+    if not (np.isfinite(r).all() and np.isfinite(t).all()):
+        raise MotionError('camera extrinsics must be finite')
+    if r.size == 3:
+        angle = float(np.linalg.norm(r))
+        k = r / angle if angle > 1e-12 else np.zeros(3)
+        kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+        rot = np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * kx @ kx
+    elif r.size == 4:
+        from physguide_physics.rotations import quat_to_matrix
+        if np.linalg.norm(r) < 1e-9:
+            raise MotionError('camera rotation quaternion is zero')
+        rot = quat_to_matrix(r / np.linalg.norm(r))
+    elif r.size == 9:
+        rot = r.reshape(3, 3)
+        if not (np.allclose(rot @ rot.T, np.eye(3), atol=1e-4) and np.linalg.det(rot) > 0):
+            raise MotionError('camera rotation matrix is not a rotation (orthonormal, determinant 1)')
+    else:
+        raise MotionError(f'camera rotation: give 3 (Rodrigues), 4 (quaternion w x y z) or 9 values, not {r.size}')
+    return rot, -rot.T @ t
+
+
 class MotionCodec:
     """x <-> world qpos for one humanoid (see the module docstring for the layout of x)."""
 

@@ -28,7 +28,13 @@ Camera pose in the world (z up, floor at z = 0): parameters ``camera_height``,
 stands at the world's x-y origin looking along +x turned by the yaw. A message on
 ``camera_pose`` (geometry_msgs/PoseStamped: the pose of the camera's optical frame, x right,
 y down, z forward, in the world) replaces them from then on, for example from a calibration
-or a localised robot.
+or a localised robot. Extrinsics replace the four parameters: ``camera_rotation`` and
+``camera_translation`` (``x_cam = R x_world + t``, as OpenCV calibrations write them).
+With ``camera_from_feet`` (and no extrinsics) the height, pitch and roll are estimated from the
+person's feet on the floor over the first ``camera_from_feet_s`` of input
+(:mod:`physguide_perception.camera_estimate`; ``camera_height`` is the prior); the frames wait
+meanwhile and the floor found is the surface the person stands on. ``motion/camera_pose``
+(geometry_msgs/PoseStamped, latched) carries the camera pose in use whenever it changes.
 
 Frames are estimated on a worker thread (callbacks only queue them), so the node works with any
 executor. When no frame arrives for ``flush_after_s`` (end of a bag), pending frames are
@@ -46,7 +52,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from physguide_physics.node_runtime import CheckedParameters
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import Header
@@ -60,7 +66,8 @@ from physguide_physics.rotations import quat_to_matrix
 from ..conversions import keypoints_msg_to_arrays
 from ..features import MIN_CONFIDENCE
 from ..keypoints import CheckConfig, check_frame
-from ..motion import MotionError, camera_from_info, camera_pose_from_parameters
+from ..camera_estimate import BodyHeights, estimate_camera_from_feet
+from ..motion import MotionError, camera_from_info, camera_pose_from_extrinsics, camera_pose_from_parameters
 from ..runtime import DEFAULT_MODELS, MotionModels
 from ..sampling import EstimatorConfig, SamplerConfig, SlidingWindowEstimator, TrackOutcome
 from ..undistort import DistortionError, has_distortion, undistort_pixels
@@ -178,6 +185,18 @@ class MotionEstimatorNode(CheckedParameters, Node):
         d('camera_pitch_deg', 0.0, ParameterDescriptor(description='camera pitch, down positive (deg)', **ro))
         d('camera_roll_deg', 0.0, ParameterDescriptor(description='camera roll (deg)', **ro))
         d('camera_yaw_deg', 0.0, ParameterDescriptor(description='camera yaw about world z (deg)', **ro))
+        d('camera_rotation', [0.0], ParameterDescriptor(
+            description='extrinsics instead of the height, pitch, roll and yaw: the world -> camera rotation R '
+                        'of x_cam = R x_world + t (OpenCV convention, world z up, floor at z = 0) as a Rodrigues '
+                        'vector (3 values), a quaternion w x y z (4) or a row-major matrix (9); [0.0]: not given',
+            **ro))
+        d('camera_translation', [0.0], ParameterDescriptor(description='t of the extrinsics (3 values, m)', **ro))
+        d('camera_from_feet', False, ParameterDescriptor(
+            description='estimate the camera height, pitch and roll from the person\'s feet on the floor over the '
+                        'first camera_from_feet_s of input (the frames wait meanwhile) instead of the camera_* '
+                        'parameters; the floor found is the surface the person stands on', **ro))
+        d('camera_from_feet_s', 2.0, ParameterDescriptor(description='seconds of input (by stamp) the camera '
+                                                                     'estimate uses', **ro))
         d('frame_id', 'world', ParameterDescriptor(description='world frame of the outputs', **ro))
         d('track_timeout_s', 5.0, ParameterDescriptor(description='wait for track_motion at most this long', **ro))
         d('flush_after_s', 0.5, ParameterDescriptor(description='commit pending frames after this long '
@@ -211,6 +230,15 @@ class MotionEstimatorNode(CheckedParameters, Node):
         self.rotation, self.position = camera_pose_from_parameters(
             float(gp('camera_height')), float(gp('camera_pitch_deg')), float(gp('camera_roll_deg')),
             float(gp('camera_yaw_deg')))
+        self.camera_source = 'parameters'
+        extrinsics = camera_pose_from_extrinsics(list(gp('camera_rotation')), list(gp('camera_translation')))
+        if extrinsics is not None:
+            self.rotation, self.position = extrinsics
+            self.camera_source = 'extrinsics'
+        self.camera_prior_height = float(gp('camera_height'))
+        # estimate the camera from the feet unless extrinsics fix it (a camera_pose message also stops it)
+        self._feet_pending = bool(gp('camera_from_feet')) and extrinsics is None
+        self.feet_span = float(gp('camera_from_feet_s'))
         self.frame_id = gp('frame_id')
         self.flush_after = float(gp('flush_after_s'))
         self.backend = ServiceTracker(self, self.humanoid.qpos_names(), float(gp('track_timeout_s')),
@@ -236,6 +264,9 @@ class MotionEstimatorNode(CheckedParameters, Node):
         self.create_subscription(PoseStamped, 'camera_pose', self._on_camera_pose, 10)
         self._kinematic = self.create_publisher(HumanMotion, 'motion/kinematic', 100)
         self._status = self.create_publisher(TrackingStatus, 'motion/status', 100)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._camera_pub = self.create_publisher(PoseStamped, 'motion/camera_pose', latched)
         self.create_service(Trigger, 'reset_estimator', self._on_reset)
         self._stop = threading.Event()
         self._flushing = threading.Event()   # set while the worker commits the tail after a pause
@@ -307,7 +338,11 @@ class MotionEstimatorNode(CheckedParameters, Node):
             try:
                 kind, item = self._queue.get(timeout=0.05)
             except queue.Empty:
-                while self._waiting and time.monotonic() - self._waiting[0][0] > self.camera_wait:
+                if (self._feet_pending and self._waiting and self._camera_info is not None
+                        and time.monotonic() - self._last_input > self.flush_after):
+                    self._camera_from_feet()             # the input paused: estimate from what came
+                while (self._camera_info is None and self._waiting
+                       and time.monotonic() - self._waiting[0][0] > self.camera_wait):
                     _, old, _ = self._waiting.pop(0)
                     self._publish_status(old.header, False, 'no_camera_info',
                                          f'no camera_info within {self.camera_wait:.1f} s')
@@ -332,6 +367,10 @@ class MotionEstimatorNode(CheckedParameters, Node):
             self._set_camera(item)
         elif kind == 'pose':
             self.rotation, self.position = item
+            self.camera_source = 'camera_pose topic'
+            if self._feet_pending:
+                self.get_logger().info('camera_pose received: the camera is not estimated from the feet')
+                self._feet_pending = False
             if self._camera_info is not None:
                 self._set_camera(self._camera_info)
         elif kind == 'reset':
@@ -361,6 +400,10 @@ class MotionEstimatorNode(CheckedParameters, Node):
         except MotionError as err:
             self.get_logger().error(f'camera_info ignored: {err}', throttle_duration_sec=2.0)
             return
+        if self.estimator is None and self._feet_pending:
+            self._maybe_camera_from_feet()       # the frames wait until the estimate is made
+            return
+        self._publish_camera(camera)
         if self.estimator is None:
             self.estimator = SlidingWindowEstimator(self.models, self.humanoid, camera, self.cfg, self.backend,
                                                     seed=self.seed)
@@ -369,6 +412,52 @@ class MotionEstimatorNode(CheckedParameters, Node):
                 self._guarded(lambda: self._push(msg, verdict), msg.header)
         else:
             self.estimator.set_camera(camera)
+
+    def _publish_camera(self, camera) -> None:
+        """motion/camera_pose: the camera pose in use (latched), whenever it changes."""
+        from physguide_physics.rotations import matrix_to_quat
+        key = (tuple(np.round(np.asarray(camera.rotation).ravel(), 9)), tuple(np.round(camera.position, 9)))
+        if key == getattr(self, '_camera_key', None):
+            return
+        self._camera_key = key
+        msg = PoseStamped()
+        msg.header.frame_id = self.frame_id
+        msg.header.stamp = self.get_clock().now().to_msg()
+        p, q = camera.position, matrix_to_quat(np.asarray(camera.rotation).T)
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in p)
+        msg.pose.orientation.w, msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z = \
+            (float(v) for v in q)
+        self._camera_pub.publish(msg)
+
+    def _maybe_camera_from_feet(self) -> None:
+        """Estimate once the waiting frames span camera_from_feet_s (and camera_info is known)."""
+        if not (self._feet_pending and self._camera_info is not None and self._waiting):
+            return
+        stamp = lambda m: m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec  # noqa: E731
+        if stamp(self._waiting[-1][1]) - stamp(self._waiting[0][1]) >= self.feet_span:
+            self._camera_from_feet()
+
+    def _camera_from_feet(self) -> None:
+        info = self._camera_info
+        kps = []
+        for _, msg, verdict in self._waiting:
+            if verdict.ok:
+                kp = np.array(verdict.keypoints, dtype=np.float64)
+                kp[:, 0], kp[:, 1] = self._undistort(kp[:, 0], kp[:, 1])
+                kps.append(kp)
+        k = np.asarray(info['k'], dtype=np.float64).reshape(3, 3)
+        est = estimate_camera_from_feet(np.array(kps).reshape(-1, 17, 3), k[0, 0], k[1, 1], k[0, 2], k[1, 2],
+                                        BodyHeights.of_humanoid(self.humanoid),
+                                        prior_height=self.camera_prior_height)
+        self._feet_pending = False
+        if est.ok:
+            self.rotation, self.position = camera_pose_from_parameters(est.height, est.pitch_deg, est.roll_deg, 0.0)
+            self.camera_source = 'feet'
+            self.get_logger().info(f'camera from the feet over {len(self._waiting)} frames: {est.describe()}')
+        else:
+            self.get_logger().warning(f'camera not estimated from the feet ({est.message}); using the camera_* '
+                                      'parameters')
+        self._set_camera(info)
 
     def _undistort(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         info = self._camera_info
@@ -391,12 +480,15 @@ class MotionEstimatorNode(CheckedParameters, Node):
             return
         self._last_stamp = stamp
         if self.estimator is None:
-            # wait a little for camera_info (it may arrive just after the first frames)
+            # wait a little for camera_info (it may arrive just after the first frames), and for the
+            # camera estimate from the feet when one is asked for
             self._waiting.append((time.monotonic(), msg, verdict))
-            while self._waiting and time.monotonic() - self._waiting[0][0] > self.camera_wait:
+            while (self._camera_info is None and self._waiting
+                   and time.monotonic() - self._waiting[0][0] > self.camera_wait):
                 _, old, _ = self._waiting.pop(0)
                 self._publish_status(old.header, False, 'no_camera_info',
                                      f'no camera_info within {self.camera_wait:.1f} s')
+            self._maybe_camera_from_feet()
             return
         self._push(msg, verdict)
 
