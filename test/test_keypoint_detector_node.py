@@ -150,3 +150,67 @@ def test_a_model_the_wheel_does_not_ship_is_refused_at_start(tmp_path):
     assert res.returncode == 1
     assert "node 'keypoint_detector' (keypoint_detector) failed to start: model_complexity 2" in res.stderr
     assert 'not in the installed mediapipe package (shipped: 1)' in res.stderr
+
+
+# 40 images, each with its camera_info, published at 200 Hz to a detector whose image queue
+# keeps one: most images never reach it, and each must still get exactly one status.
+BURST = r'''
+import json, time
+import numpy as np, rclpy
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image
+from skimage import data
+from physguide_msgs.msg import TrackingStatus
+
+rclpy.init()
+node = rclpy.create_node('detector_burst_client')
+pub = node.create_publisher(Image, 'image', qos_profile_sensor_data)
+info_pub = node.create_publisher(CameraInfo, 'camera_info', QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+statuses = []
+node.create_subscription(TrackingStatus, 'keypoints/detector_status', statuses.append,
+                         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+def spin_until(pred, timeout):
+    deadline = time.monotonic() + timeout
+    while not pred() and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.02)
+    return pred()
+assert spin_until(lambda: pub.get_subscription_count() > 0 and info_pub.get_subscription_count() > 0, 60)
+spin_until(lambda: False, 1.0)
+astro = data.astronaut()
+for k in range(40):
+    info = CameraInfo()
+    info.header.stamp.sec, info.header.stamp.nanosec = 100, k * 1_000_000
+    info.width, info.height = 512, 512
+    m = Image()
+    m.header = info.header
+    m.height, m.width, m.encoding, m.step = 512, 512, 'rgb8', 512 * 3
+    m.data = astro.tobytes()
+    info_pub.publish(info)
+    pub.publish(m)
+    time.sleep(0.005)
+spin_until(lambda: len(statuses) >= 40, 60)
+spin_until(lambda: False, 1.0)                  # nothing more may arrive
+print(json.dumps([[m.header.stamp.nanosec // 1_000_000, m.reason] for m in statuses]))
+node.destroy_node()
+rclpy.shutdown()
+'''
+
+
+def test_images_that_never_reach_the_detector_get_a_dropped_status(tmp_path):
+    graph = tmp_path / 'graph.yaml'
+    graph.write_text(GRAPH.replace('image_qos_depth: 20', 'image_qos_depth: 1\n    drop_after_s: 3.0'))
+    proc = start_physguide('run', '-c', str(graph))
+    try:
+        client = subprocess.run([sys.executable, '-c', BURST], capture_output=True, text=True, timeout=150)
+    finally:
+        code, _out, err = stop(proc)
+    assert client.returncode == 0, client.stderr[-3000:]
+    assert code == 0, err[-3000:]
+    got = json.loads(client.stdout.strip().splitlines()[-1])
+    frames = sorted(k for k, _ in got)
+    assert frames == list(range(40))                    # every image: one status, none twice
+    reasons = dict(got)
+    dropped = [k for k, r in reasons.items() if r == 'dropped']
+    assert dropped and len(dropped) < 40, reasons       # the detector fell behind, and did detect some
+    assert {r for r in reasons.values()} <= {'ok', 'dropped'}
+    assert 'images never reached the detector' in err

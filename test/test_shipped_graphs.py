@@ -22,6 +22,7 @@ COVERED = {
     'replay.yaml': 'test_run_graph.py::test_replay_graph_accounts_for_every_frame',
     'demo.yaml': 'test_demo.py (physguide demo runs demo.yaml; every output topic checked)',
     'robot_replay.yaml': 'test_robot_retargeter_node.py (physguide run -c robot_replay.yaml)',
+    'video.yaml': 'test_video_command.py (physguide video runs video.yaml; every image and frame checked)',
 }
 
 KEYPOINT_TOPICS = {'/keypoints': 'keypoints', '/camera_info': 'camera_info',

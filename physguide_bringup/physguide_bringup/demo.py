@@ -103,7 +103,11 @@ def contact_bodies(contacts) -> list[str]:
     return out
 
 
-def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0) -> dict:
+def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0, frames=None) -> dict:
+    """The overlay video, the humanoid rendering and the contact plot of a run (see the module
+    docstring). ``frames``: (stamp ns, BGR image) pairs of the input video in order, drawn under
+    the overlay; None: a blank canvas at the input keypoints' stamps. ``run['gt']`` may be empty
+    (real video): the plot then shows the tracker's error instead of the error against the truth."""
     import cv2
     import matplotlib
     matplotlib.use('Agg')
@@ -114,43 +118,57 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0) -> dict:
 
     from .datatools import _robot_silhouettes, _view
     cam = _camera(run['info'], run['camera_pose'])
-    stamps = [_ns(m.header.stamp) for m in run['inputs']]
+    keypoints = {_ns(m.header.stamp): m for m in run['inputs']}
+    if frames is None:
+        w, h = int(run['info'].width), int(run['info'].height)
+        frames = ((st, np.full((h, w, 3), 250, np.uint8)) for st in keypoints)
     sim = simulated_qpos(run, humanoid)
     kin = Kinematics(humanoid)
-    t0 = stamps[0]
-    w, h = int(run['info'].width), int(run['info'].height)
     edges = [(5, 7), (7, 9), (6, 8), (8, 10), (5, 6), (5, 11), (6, 12), (11, 12), (11, 13), (13, 15), (12, 14),
              (14, 16), (0, 5), (0, 6)]
     files = {}
+    has_gt = bool(run['gt'])
     # 1. overlay: input keypoints (blue) and the reprojected simulated skeleton (green)
     path = out / 'overlay.mp4'
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'mp4v'), fps, (w, h))
+    writer = None
     sim_joints, lowest = {}, {}
-    for m, st in zip(run['inputs'], stamps):
-        img = np.full((h, w, 3), 250, np.uint8)
-        kp = np.column_stack([m.x, m.y, m.confidence]) if len(m.x) == 17 else None
+    stamps = []
+    for st, img in frames:
+        if writer is None:
+            t0 = st
+            writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'mp4v'), fps, (img.shape[1], img.shape[0]))
+            thick = max(2, int(round(img.shape[0] / 300)))
+            font = max(0.45, img.shape[0] / 1000)
+        stamps.append(st)
+        m = keypoints.get(st)
+        kp = np.column_stack([m.x, m.y, m.confidence]) if m is not None and len(m.x) == 17 else None
         if kp is not None:
             for a, b in edges:
                 if kp[a, 2] > 0.05 and kp[b, 2] > 0.05:
-                    cv2.line(img, (int(kp[a, 0]), int(kp[a, 1])), (int(kp[b, 0]), int(kp[b, 1])), (200, 120, 40), 2,
-                             cv2.LINE_AA)
+                    cv2.line(img, (int(kp[a, 0]), int(kp[a, 1])), (int(kp[b, 0]), int(kp[b, 1])), (200, 120, 40),
+                             thick, cv2.LINE_AA)
         if st in sim:
             j, _, low = kin(sim[st][None], lowest=True)
             sim_joints[st], lowest[st] = j[0], low[0]
             uv, depth = cam.project(j[0])
             for a, b in PARENTS_OF_SITES:
                 if depth[a] > 0.1 and depth[b] > 0.1:
-                    cv2.line(img, tuple(int(v) for v in uv[b]), tuple(int(v) for v in uv[a]), (40, 160, 40), 2,
+                    cv2.line(img, tuple(int(v) for v in uv[b]), tuple(int(v) for v in uv[a]), (40, 160, 40), thick,
                              cv2.LINE_AA)
+        step = int(28 * font / 0.45)
         cv2.putText(img, f't = {(st - t0) * 1e-9:.2f} s   blue: input keypoints   green: simulated humanoid',
-                    (10, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (60, 60, 60), 1, cv2.LINE_AA)
+                    (10, step), cv2.FONT_HERSHEY_SIMPLEX, font, (60, 60, 60), max(1, thick // 2), cv2.LINE_AA)
         status = run['estimator'].get(st)
-        if status is not None:
-            cv2.putText(img, f'estimator: {status.reason}', (10, 40), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (60, 60, 60), 1,
-                        cv2.LINE_AA)
+        text = f'estimator: {status.reason}' if status is not None else 'estimator: no status'
+        det = run.get('detector', {}).get(st)
+        if det is not None and det.reason != 'ok':
+            text += f'   detector: {det.reason}'
+        cv2.putText(img, text, (10, 2 * step), cv2.FONT_HERSHEY_SIMPLEX, font, (60, 60, 60), max(1, thick // 2),
+                    cv2.LINE_AA)
         writer.write(img)
-    writer.release()
-    files['overlay video'] = path
+    if writer is not None:
+        writer.release()
+        files['overlay video'] = path
     # 2. the simulated humanoid, painted from its geoms
     import mujoco
     model = humanoid.model()
@@ -187,25 +205,33 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0) -> dict:
         picks = [done[i] for i in np.linspace(0, len(done) - 1, 6).astype(int)]
         cv2.imwrite(str(out / 'humanoid.png'), np.concatenate([panel(st) for st in picks], axis=1))
         files['humanoid picture'] = out / 'humanoid.png'
-    # 3. foot heights and contacts, joint error
+    # 3. foot heights and contacts; joint error against the truth, or the tracker's error
     t = np.array([(st - t0) * 1e-9 for st in done])
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
     err = []
-    for k, st in enumerate(done):
+    for st in done:
         g = run['gt'].get(st)
         j = sim_joints[st]
         err.append(np.linalg.norm((j - j[:1]) - (g - g[:1]), axis=-1).mean() * 1000 if g is not None else np.nan)
+    touching = {}
     for ax, (name, idx) in zip(axes[:2], feet.items()):
-        ax.plot(t, [run['gt'][st][idx, 2] if st in run['gt'] else np.nan for st in done], 'k-', lw=1.2,
-                label='ground truth')
+        if has_gt:
+            ax.plot(t, [run['gt'][st][idx, 2] if st in run['gt'] else np.nan for st in done], 'k-', lw=1.2,
+                    label='ground truth')
         ax.plot(t, [sim_joints[st][idx, 2] for st in done], color='tab:green', lw=1.2, label='simulated')
         side = name.split('_')[0]
         touch = [any(b.startswith(side + '_') for b in contact_bodies(run['contacts'].get(st))) for st in done]
+        touching[side] = touch
         ax.fill_between(t, 0, 0.03, where=touch, color='tab:red', alpha=0.35, step='mid', label='simulated contact')
         ax.set_ylabel(f'{name.replace("_", " ")} z (m)')
         ax.legend(fontsize=8, loc='upper right')
-    axes[2].plot(t, err, color='tab:purple')
-    axes[2].set_ylabel('joint error (mm, pelvis-aligned)')
+    if has_gt:
+        axes[2].plot(t, err, color='tab:purple')
+        axes[2].set_ylabel('joint error (mm, pelvis-aligned)')
+    else:
+        axes[2].plot(t, [run['status'][st].tracking_error * 1000 if st in run['status'] else np.nan for st in done],
+                     color='tab:purple')
+        axes[2].set_ylabel('tracking error (mm, simulated\nagainst the estimate)')
     axes[2].set_xlabel('time (s)')
     ok = [run['status'][st].success for st in done if st in run['status']]
     axes[0].set_title(f'{len(done)} frames simulated, tracking success {100 * np.mean(ok) if ok else 0:.1f} %')
@@ -213,11 +239,14 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0) -> dict:
     fig.savefig(out / 'contacts_and_error.png', dpi=100)
     plt.close(fig)
     files['contacts and error plot'] = out / 'contacts_and_error.png'
+    contact = [st for k, st in enumerate(done) if touching['left'][k] or touching['right'][k]]
     return {'files': files, 'frames_out': len(run['joints']), 'simulated': len(done),
             'contact_frames': len(drawn),
             'success': float(np.mean(ok)) if ok else 0.0,
-            'mean_error_mm': float(np.nanmean(err)) if err else float('nan'),
-            'lowest_mm': float(np.min(list(lowest.values())) * 1000) if lowest else float('nan')}
+            'mean_error_mm': float(np.nanmean(err)) if has_gt and err else float('nan'),
+            'lowest_mm': float(np.min(list(lowest.values())) * 1000) if lowest else float('nan'),
+            'contact_lowest_mm': np.array([lowest[st] * 1000 for st in contact]),
+            'frames_drawn': len(stamps)}
 
 
 def run_demo(out_dir: str | Path = 'build/demo', processes: bool = False, sample: str | Path | None = None,

@@ -22,11 +22,11 @@ import argparse
 import sys
 
 from .. import rosenv
-from . import bag, bench, data, demo, eval as eval_, export, run, train
+from . import bag, bench, data, demo, eval as eval_, export, run, train, video
 from .common import HelpFormatter, SubParsers
 
 #: command modules in the order of ``physguide --help``
-COMMANDS = (run, bag, data, train, eval_, export, bench, demo)
+COMMANDS = (run, bag, data, train, eval_, export, bench, demo, video)
 
 
 def version() -> str:

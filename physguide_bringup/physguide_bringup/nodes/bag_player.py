@@ -3,6 +3,13 @@
 Messages are republished as the recorded bytes, so every field (header stamps
 included) is what was recorded. Timing follows the bag's recording times,
 scaled by ``rate``. /clock carries the bag time of the message being played.
+
+Paced playback (``pace_topic``): for offline input that a graph must not drop, the player lets
+at most ``max_in_flight`` messages of ``pace_source`` (for example ``/image``) wait for their
+answer on ``pace_topic`` (a physguide_msgs/TrackingStatus topic, for example
+``/keypoints/detector_status``, one answer per message): playback then runs at ``rate`` or as
+fast as the graph answers, whichever is slower, and no message of ``pace_source`` overflows a
+queue. An answer that does not come within ``pace_timeout_s`` is logged and playback goes on.
 """
 
 from __future__ import annotations
@@ -10,7 +17,7 @@ from __future__ import annotations
 import threading
 import time
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -52,6 +59,15 @@ class BagPlayerNode(CheckedParameters, Node):
         d('wait_timeout', 10.0, ParameterDescriptor(
             description='seconds to wait for subscribers before playing anyway'))
         d('start_delay', 0.0, ParameterDescriptor(description='seconds to wait before playing'))
+        d('pace_topic', '', ParameterDescriptor(
+            description='TrackingStatus topic that answers each pace_source message ("": no pacing)', read_only=True))
+        d('pace_source', '/image', ParameterDescriptor(description='the played topic that pace_topic answers',
+                                                      read_only=True))
+        d('max_in_flight', 2, ParameterDescriptor(
+            description='pace_source messages without an answer at most', read_only=True,
+            integer_range=[IntegerRange(from_value=1, to_value=10000)]))
+        d('pace_timeout_s', 10.0, ParameterDescriptor(
+            description='wait this long for an answer, then play on (and say so)', read_only=True))
 
         self.bag = self.get_parameter('bag').value
         if not self.bag:
@@ -75,11 +91,40 @@ class BagPlayerNode(CheckedParameters, Node):
         self._clock_pub = (self.create_publisher(Clock, '/clock', 10)
                            if self.get_parameter('publish_clock').value else None)
         self.played = 0
+        self._pace_topic = self.get_parameter('pace_topic').value
+        self._pace_source = self.resolve_topic_name(self.get_parameter('pace_source').value)
+        self._max_in_flight = int(self.get_parameter('max_in_flight').value)
+        self._pace_timeout = float(self.get_parameter('pace_timeout_s').value)
+        self._sent = self._answered = 0
+        self._answer = threading.Condition()
+        if self._pace_topic:
+            if self._pace_source not in self._pubs:
+                raise BagError(f'pace_source {self._pace_source} is not a played topic ({", ".join(self._pubs)})')
+            from physguide_msgs.msg import TrackingStatus
+            answers = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(100, 4 * self._max_in_flight),
+                                 reliability=ReliabilityPolicy.RELIABLE)
+            self.create_subscription(TrackingStatus, self._pace_topic, self._on_answer, answers)
         self.get_logger().info(
             f'playing {self.bag}: {info.message_count} messages, {info.duration_s:.2f} s, '
             f'{len(self._pubs)} topics, rate {self.get_parameter("rate").value}')
         self._thread = threading.Thread(target=self._play_guarded, name='bag_player', daemon=True)
         self._thread.start()
+
+    def _on_answer(self, _msg) -> None:
+        with self._answer:
+            self._answered += 1
+            self._answer.notify_all()
+
+    def _wait_for_room(self) -> None:
+        """Paced playback: block until fewer than max_in_flight pace_source messages are unanswered."""
+        with self._answer:
+            ok = self._answer.wait_for(lambda: self._sent - self._answered < self._max_in_flight
+                                       or self._stopping.is_set(), timeout=self._pace_timeout)
+            if not ok:
+                self.get_logger().warning(f'no answer on {self._pace_topic} within {self._pace_timeout:g} s '
+                                          f'({self._sent - self._answered} messages of {self._pace_source} '
+                                          'unanswered); playing on')
+                self._answered = self._sent - self._max_in_flight + 1
 
     def _wait_for_subscribers(self) -> None:
         deadline = time.monotonic() + float(self.get_parameter('wait_timeout').value)
@@ -122,6 +167,8 @@ class BagPlayerNode(CheckedParameters, Node):
 
     def destroy_node(self) -> None:
         self._stopping.set()
+        with self._answer:
+            self._answer.notify_all()
         super().destroy_node()
 
     def _play_once(self) -> None:
@@ -137,10 +184,16 @@ class BagPlayerNode(CheckedParameters, Node):
             delay = due - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
+            paced = self._pace_topic and msg.topic == self._pace_source
+            if paced:
+                self._wait_for_room()
             if self._clock_pub is not None:
                 clock = Clock()
                 clock.clock.sec, clock.clock.nanosec = divmod(msg.log_time_ns, 1_000_000_000)
                 self._clock_pub.publish(clock)
+            if paced:
+                with self._answer:
+                    self._sent += 1
             self._pubs[msg.topic].publish(msg.data)
             self.played += 1
 

@@ -15,10 +15,15 @@ inside the mediapipe wheel) and publishes, for every image it receives:
   ``publish_world`` false turns it off;
 * ``keypoints/detector_status`` (physguide_msgs/TrackingStatus, the image's
   header): reason ``ok``, ``no_person``, ``bad_encoding`` (an encoding other
-  than rgb8, bgr8, mono8), ``bad_image`` (size, step and data disagree) or
-  ``detector_error``.
+  than rgb8, bgr8, mono8), ``bad_image`` (size, step and data disagree),
+  ``detector_error`` or ``dropped`` (below).
 
-So every image yields exactly one keypoints and one status message. When a
+So every image yields exactly one keypoints and one status message. An image that never
+reaches the node (a detector slower than the camera: the image queue keeps only the newest
+``image_qos_depth``) is accounted for through its camera_info, which comes with every image of a
+ROS camera driver and is kept longer: a camera_info whose image has not arrived by the time a
+later image is processed, or by ``drop_after_s`` after it came, gets a ``dropped`` status with
+its stamp (no keypoints message). When a
 camera_info has arrived and its size differs from the image's (a scaled
 stream), the keypoints are scaled to the camera_info's pixel grid, so they
 match its intrinsics, and image_width/height are the camera_info's.
@@ -29,6 +34,9 @@ status are reliable, which both reliable and best-effort subscribers accept.
 """
 
 from __future__ import annotations
+
+import time
+from collections import deque
 
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -78,6 +86,9 @@ class KeypointDetectorNode(CheckedParameters, Node):
         d('publish_world', True, ParameterDescriptor(
             description='also publish the detector\'s 3D keypoints (keypoints/world) for every image',
             read_only=True))
+        d('drop_after_s', 5.0, ParameterDescriptor(
+            description='a camera_info whose image has not come this long after it counts its image dropped',
+            read_only=True))
         p = self.get_parameter
         settings = dict(static_image_mode=bool(p('static_image_mode').value),
                         model_complexity=int(p('model_complexity').value),
@@ -100,14 +111,30 @@ class KeypointDetectorNode(CheckedParameters, Node):
                        if p('publish_world').value else None)
         self.detector = make_detector(str(p('detector').value), **settings)   # DetectorError: node fails to start
         self.create_subscription(Image, 'image', self._on_image, image_qos)
-        self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info, image_qos)
+        self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info,
+                                 QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                                            reliability=image_qos.reliability))
         self._camera_size: tuple[int, int] | None = None
+        self._unmatched: dict[int, object] = {}    # camera_info stamps (ns) whose image has not come yet
+        self._processed: deque = deque(maxlen=2000)    # recent image stamps, and as a set
+        self._processed_set: set[int] = set()
+        self._drop_after = float(p('drop_after_s').value)
+        self._info_arrival: dict[int, float] = {}
+        self.create_timer(0.5, self._check_late)
         self._last_stamp: int | None = None
         self.counts: dict[str, int] = {}
         self.get_logger().info(f'{p("detector").value} ready '
                                f'({"static images" if self._static else "video, tracking across frames"})')
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
+        st = stamp_to_ns(msg.header.stamp)
+        # a stamped camera_info whose image was not processed announces an image: it comes later,
+        # or (the camera_info older than an image already processed) it never came
+        if st > 0 and st not in self._processed_set and st not in self._unmatched and len(self._unmatched) < 10000:
+            self._unmatched[st] = msg.header
+            self._info_arrival[st] = time.monotonic()
+            if self._last_stamp is not None and st < self._last_stamp:
+                self._report_dropped(self._last_stamp)
         size = (int(msg.width), int(msg.height))
         if size[0] > 0 and size[1] > 0:
             if size != self._camera_size:
@@ -122,6 +149,13 @@ class KeypointDetectorNode(CheckedParameters, Node):
             self.get_logger().info('image stamps went back (a new sequence): tracking restarts')
             self.detector.reset()
         self._last_stamp = stamp
+        if len(self._processed) == self._processed.maxlen:
+            self._processed_set.discard(self._processed[0])
+        self._processed.append(stamp)
+        self._processed_set.add(stamp)
+        self._unmatched.pop(stamp, None)
+        self._info_arrival.pop(stamp, None)
+        self._report_dropped(stamp)
         keypoints = None
         try:
             rgb = image_msg_to_rgb(msg)
@@ -153,6 +187,32 @@ class KeypointDetectorNode(CheckedParameters, Node):
         status.message = text if keypoints is None else \
             f'{int(np.sum(keypoints[:, 2] >= 0.5))} of 17 keypoints at confidence >= 0.5'
         self._status.publish(status)
+
+    def _check_late(self) -> None:
+        now = time.monotonic()
+        late = [st for st, t in self._info_arrival.items() if now - t > self._drop_after]
+        if late:
+            self._report_dropped(max(late) + 1)
+
+    def _report_dropped(self, stamp: int) -> None:
+        """A dropped status for each camera_info older than ``stamp`` whose image never came."""
+        lost = sorted(st for st in self._unmatched if st < stamp)
+        if not lost:
+            return
+        self.get_logger().warning(f'{len(lost)} images never reached the detector (it is slower than the camera; '
+                                  'raise image_qos_depth, use image_reliable, or feed slower)',
+                                  throttle_duration_sec=2.0)
+        for st in lost:
+            header = self._unmatched.pop(st)
+            self._info_arrival.pop(st, None)
+            self.counts['dropped'] = self.counts.get('dropped', 0) + 1
+            status = TrackingStatus()
+            status.header = header
+            status.success = False
+            status.tracking_error = -1.0
+            status.reason = 'dropped'
+            status.message = 'image not received: the detector fell behind the camera'
+            self._status.publish(status)
 
     def destroy_node(self):
         detector = getattr(self, 'detector', None)      # absent when the model failed to load
