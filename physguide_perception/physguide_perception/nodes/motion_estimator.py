@@ -36,6 +36,11 @@ person's feet on the floor over the first ``camera_from_feet_s`` of input
 meanwhile and the floor found is the surface the person stands on. ``motion/camera_pose``
 (geometry_msgs/PoseStamped, latched) carries the camera pose in use whenever it changes.
 
+Any frame rate: the networks and the tracker work at ``rate`` (30 Hz); input at 24, 25, 50,
+60 fps or with dropped frames is resampled to it from the stamps and each input frame gets its
+status and kinematic pose at its own stamp (:mod:`physguide_perception.resample`); the tracker's
+outputs come at the networks' rate (every input of a 30 fps stream, every other of 60 fps).
+
 Frames are estimated on a worker thread (callbacks only queue them), so the node works with any
 executor. When no frame arrives for ``flush_after_s`` (end of a bag), pending frames are
 committed.
@@ -69,6 +74,7 @@ from ..keypoints import CheckConfig, check_frame
 from ..camera_estimate import BodyHeights, estimate_camera_from_feet
 from ..motion import MotionError, camera_from_info, camera_pose_from_extrinsics, camera_pose_from_parameters
 from ..runtime import DEFAULT_MODELS, MotionModels
+from ..resample import ResampledEstimator
 from ..sampling import EstimatorConfig, SamplerConfig, SlidingWindowEstimator, TrackOutcome
 from ..undistort import DistortionError, has_distortion, undistort_pixels
 
@@ -197,6 +203,10 @@ class MotionEstimatorNode(CheckedParameters, Node):
                         'parameters; the floor found is the surface the person stands on', **ro))
         d('camera_from_feet_s', 2.0, ParameterDescriptor(description='seconds of input (by stamp) the camera '
                                                                      'estimate uses', **ro))
+        d('rate', 30.0, ParameterDescriptor(
+            description='the networks\' frame rate (Hz; the data set\'s): input at any rate is resampled to it '
+                        'from the stamps, results come back at the input stamps. Keep physics_tracker.fps equal',
+            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=1000.0)], **ro))
         d('frame_id', 'world', ParameterDescriptor(description='world frame of the outputs', **ro))
         d('track_timeout_s', 5.0, ParameterDescriptor(description='wait for track_motion at most this long', **ro))
         d('flush_after_s', 0.5, ParameterDescriptor(description='commit pending frames after this long '
@@ -244,6 +254,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
         self.backend = ServiceTracker(self, self.humanoid.qpos_names(), float(gp('track_timeout_s')),
                                       self.frame_id, float(gp('tracker_retry_s'))) if self.cfg.physics else None
         self.seed = int(gp('seed'))
+        self.rate = float(gp('rate'))
         self.estimator = None
         self._camera_info = None
         self._waiting: list = []
@@ -405,8 +416,8 @@ class MotionEstimatorNode(CheckedParameters, Node):
             return
         self._publish_camera(camera)
         if self.estimator is None:
-            self.estimator = SlidingWindowEstimator(self.models, self.humanoid, camera, self.cfg, self.backend,
-                                                    seed=self.seed)
+            inner = SlidingWindowEstimator(self.models, self.humanoid, camera, self.cfg, self.backend, seed=self.seed)
+            self.estimator = ResampledEstimator(inner, rate=self.rate, make_stamp=_time_of)
             waiting, self._waiting = self._waiting, []
             for _, msg, verdict in waiting:
                 self._guarded(lambda: self._push(msg, verdict), msg.header)
@@ -505,7 +516,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
             if verdict.reason != 'no_person':
                 self.get_logger().warning(f'frame {stamp} ns: {verdict.reason}: {verdict.message}',
                                           throttle_duration_sec=1.0)
-        self._emit(self.estimator.push(msg.header.stamp, kp))
+        self._emit(self.estimator.push(stamp, kp, msg.header.stamp))
 
     def _emit(self, frames) -> None:
         for fr in frames:
@@ -539,6 +550,11 @@ class MotionEstimatorNode(CheckedParameters, Node):
         p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z = (float(v) for v in qpos[3:7])
         msg.body_scale = float(self.humanoid.dims.height / 1.75)
         return msg
+
+
+def _time_of(ns: int):
+    from builtin_interfaces.msg import Time
+    return Time(sec=int(ns) // 1_000_000_000, nanosec=int(ns) % 1_000_000_000)
 
 
 def main(args=None) -> int:
