@@ -71,7 +71,7 @@ def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) ->
 
 def _clip_job(args):
     """Worker: every row on one clip; returns per-row metric inputs."""
-    clip_path, body_json, rows, seed, models_dir, cameras = args
+    clip_path, body_json, rows, seed, models_dir, cameras, fps = args
     from physguide_physics.dataset import load_clip
     from physguide_physics.synth import DetectorErrorModel, camera_sampler, observe
     from physguide_physics.tracker import Tracker, TrackerConfig
@@ -84,6 +84,16 @@ def _clip_job(args):
     hum = subject_humanoid(body_json)
     kin = Kinematics(hum)
     gt_q = clip['qpos'].astype(np.float64)
+    contacts = clip['contacts']
+    rate = float(clip.get('fps', 30.0))
+    if fps != rate:
+        # the camera at another frame rate: the truth at its frame times (between the 30 fps frames)
+        from .resample import interpolate_qpos
+        t = np.arange(0.0, (len(gt_q) - 1) / rate + 1e-9, 1.0 / fps) * rate
+        lo = np.minimum(np.floor(t).astype(int), len(gt_q) - 1)
+        hi = np.minimum(lo + 1, len(gt_q) - 1)
+        gt_q = np.array([interpolate_qpos(gt_q[a], gt_q[b], float(w)) for a, b, w in zip(lo, hi, t - lo)])
+        contacts = contacts[np.minimum(np.round(t).astype(int), len(contacts) - 1)]
     gt_joints, gt_coco, _ = kin(gt_q, lowest=True)
     rng = np.random.default_rng(seed)
     height = float(json.loads(Path(body_json).read_text())['height'])
@@ -97,10 +107,16 @@ def _clip_job(args):
     for row in rows:
         est = SlidingWindowEstimator(models, hum, camera, row.config, LocalTracker(tracker), seed=seed)
         est.reset()
+        if fps != rate:                       # input at the camera's rate, resampled to the networks'
+            from .resample import ResampledEstimator
+            est = ResampledEstimator(est, rate=rate)
+            push = lambda f: est.push(int(round(f * 1e9 / fps)), obs.keypoints[f], f)  # noqa: E731
+        else:
+            push = lambda f: est.push(f, obs.keypoints[f])  # noqa: E731
         t0 = time.perf_counter()
         frames = []
         for f in range(len(gt_q)):
-            frames += est.push(f, obs.keypoints[f])
+            frames += push(f)
         frames += est.flush()
         wall = time.perf_counter() - t0
         frames.sort(key=lambda fr: fr.stamp)
@@ -110,7 +126,7 @@ def _clip_job(args):
         joints, _, lowest = kin(q, lowest=True)
         out[row.name] = {'joints': joints, 'lowest': lowest, 'have': have,
                          'success': np.array([fr.success for fr in frames]), 'wall': wall}
-    return {'clip': Path(clip_path).stem, 'gt_joints': gt_joints, 'contacts': clip['contacts'], 'rows': out,
+    return {'clip': Path(clip_path).stem, 'gt_joints': gt_joints, 'contacts': contacts, 'rows': out, 'fps': fps,
             'camera': {'kind': kind, 'width': camera.width, 'height': camera.height,
                        'fov_deg': float(np.degrees(2 * np.arctan(camera.width / (2 * camera.fx)))),
                        'camera_height_m': float(camera.position[2])}}
@@ -163,7 +179,8 @@ def clip_metrics(joints, gt, lowest, contact, success=None, have=None) -> dict:
 
 def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None = None, seed: int = 0,
              models_dir: str | Path | None = None, workers: int = 2, clips: list[str] | None = None,
-             progress: bool = True, plots: str | Path | None = None, cameras: str = 'users') -> dict:
+             progress: bool = True, plots: str | Path | None = None, cameras: str = 'users',
+             fps: float = 30.0) -> dict:
     """Run the rows on the clips of ``split`` ('all' for every clip); returns the report."""
     from physguide_physics.dataset import activities, activity_group
     from multiprocessing import get_context
@@ -177,7 +194,7 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
         raise ValueError(f'no clips of split {split!r} in {root}')
     rows = rows or ablation_rows()
     jobs = [(str(root / 'clips' / f'{c["clip"]}.npz'), str(root / 'bodies' / f'{c["body"]}.json'), rows,
-             seed + i, str(models_dir) if models_dir else None, cameras) for i, c in enumerate(entries)]
+             seed + i, str(models_dir) if models_dir else None, cameras, float(fps)) for i, c in enumerate(entries)]
     described = activities(index.get('mocap', ''))
     group_of = {c['clip']: activity_group(described.get(str(Path(c['path']).resolve()))) for c in entries}
     t0 = time.time()
@@ -198,7 +215,7 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
     for kind in sorted({r['camera']['kind'] for r in results}):
         part = [r for r in results if r['camera']['kind'] == kind]
         by_camera[kind] = {'clips': len(part), 'rows': {row.name: _aggregate(part, row) for row in rows}}
-    report = {'split': split, 'clips': [r['clip'] for r in results], 'seed': seed, 'cameras': cameras,
+    report = {'split': split, 'clips': [r['clip'] for r in results], 'seed': seed, 'cameras': cameras, 'fps': fps,
               'rows': table, 'activities': by_activity, 'activity_of': group_of, 'camera_kinds': by_camera,
               'camera_of': {r['clip']: r['camera'] for r in results},
               'estimator': {'window': rows[0].config.window, 'stride': rows[0].config.stride,
@@ -275,7 +292,8 @@ def format_table(report: dict) -> str:
     lines.append(f'{len(report["clips"])} clips, {r0["frames"]} frames ({r0["frames_without_pose"]} without a pose in '
                  f'the first row: out of view, left out of every metric); lengths in mm '
                  f'(e_s, skating: mm/frame; accel: mm/frame^2); MPJPE pelvis-aligned; stance: ankle height '
-                 f'error during the ground truth\'s stance; fps per process; cameras: {report.get("cameras", "users")}')
+                 f'error during the ground truth\'s stance; fps per process; cameras: {report.get("cameras", "users")}, '
+                 f'input at {report.get("fps", 30.0):g} fps')
     return '\n'.join(lines)
 
 

@@ -79,3 +79,21 @@ def test_manifest_descriptions_become_activities(tmp_path):
     got = activities(tmp_path)
     assert got == {str((tmp_path / 'cmu' / 'a' / '01.bvh.xz').resolve()): 'salsa dance'}
     assert activities(tmp_path / 'missing') == {}
+
+
+@needs_cmu_more
+def test_eval_at_60_fps_scores_every_frame_of_the_faster_camera(data, tmp_path):
+    reports = {}
+    for fps in ('30', '60'):
+        out = tmp_path / f'report{fps}.json'
+        res = subprocess.run([sys.executable, '-m', 'physguide_bringup.cli', 'eval', '--split', 'val', '--data',
+                              str(data), '--rows', 'encoder + tracking', '--fps', fps, '--json', str(out),
+                              '--workers', '2', '--no-progress'], capture_output=True, text=True, timeout=900)
+        assert res.returncode == 0, res.stderr
+        assert f'input at {fps} fps' in res.stdout
+        reports[fps] = json.loads(out.read_text())
+    r30, r60 = reports['30']['rows'][0], reports['60']['rows'][0]
+    assert reports['60']['fps'] == 60.0
+    assert abs(r60['frames'] - 2 * r30['frames']) <= 4              # twice the frames, each scored
+    assert r60['frames_with_pose'] > 0.9 * 2 * r30['frames_with_pose']
+    assert r60['pa_mpjpe'] < 1.2 * r30['pa_mpjpe'] and r60['success'] > r30['success'] - 0.1

@@ -49,7 +49,8 @@ def cmd_eval(args) -> int:
         rows = [r for r in rows if any(k == r.name or (k not in names and k in r.name) for k in args.rows)]
     try:
         report = evaluate(data, split, rows, seed=args.seed, models_dir=args.models, workers=args.workers,
-                          clips=args.clips, progress=not args.no_progress, plots=args.plots, cameras=args.cameras)
+                          clips=args.clips, progress=not args.no_progress, plots=args.plots, cameras=args.cameras,
+                          fps=args.fps)
     except ValueError as err:
         return error('physguide eval', str(err))
     print(format_table(report))
@@ -105,6 +106,9 @@ def add_arguments(sub) -> None:
                     help='synthetic cameras: users\' cameras of every kind (portrait and landscape, 480p to 4K, '
                     '20 to 90 degrees), one kind of viewpoint, or classic (640x480, 45 to 75 degrees, 0.5 to 2 m '
                     'high; the cameras of the earlier tables) (default users)')
+    ev.add_argument('--fps', type=float, default=30.0,
+                    help='camera frame rate of the synthetic input: other than the data set\'s 30, the truth is '
+                         'interpolated to it and the estimator resamples the input to its 30 Hz (default 30)')
     ev.add_argument('--seed', type=int, default=0, help='seed of cameras, detector errors and sampling (default 0)')
     ev.add_argument('--workers', type=int, default=2, help='processes (default 2)')
     ev.add_argument('--no-progress', action='store_true', help='no progress bars')
