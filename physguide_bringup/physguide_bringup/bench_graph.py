@@ -60,18 +60,23 @@ def _graph(bag: Path, body: Path | None, rate: float, extra: dict, images: bool)
     }
 
 
-def person_video(path: Path, frames: int = 150, fps: float = 30.0) -> Path:
-    """A small test video: scikit-image's astronaut photograph, panned a little every frame."""
+def person_video(path: Path, frames: int = 150, fps: float = 30.0, size: tuple[int, int] = (640, 480)) -> Path:
+    """A test video: scikit-image's astronaut photograph, panned a little every frame, on a
+    ``size`` (width, height) canvas (the photograph scaled to 0.93 of the height)."""
     import cv2
     from skimage import data
-    img = cv2.cvtColor(data.astronaut(), cv2.COLOR_RGB2BGR)           # 512 x 512
-    canvas = np.full((480, 640, 3), 40, np.uint8)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'MJPG'), fps, (640, 480))
+    w, h = size
+    side = int(round(0.93 * h))
+    img = cv2.resize(cv2.cvtColor(data.astronaut(), cv2.COLOR_RGB2BGR), (side, side), interpolation=cv2.INTER_AREA)
+    canvas = np.full((h, w, 3), 40, np.uint8)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'MJPG'), fps, (w, h))
+    top = (h - side) // 2
+    crop = img[int(0.0625 * side):]
+    room = max(w - side, 1)
     for f in range(frames):
         frame = canvas.copy()
-        dx = int(40 + 30 * np.sin(2 * np.pi * f / frames))
-        crop = img[32:480]
-        frame[16:16 + crop.shape[0], dx:dx + 512] = crop
+        dx = int(0.15 * room + 0.1 * room * np.sin(2 * np.pi * f / frames))
+        frame[top:top + crop.shape[0], dx:dx + side] = crop
         writer.write(frame)
     writer.release()
     return path
@@ -120,18 +125,29 @@ class _Probe:
         self.inputs: dict[int, float] = {}
         self.outputs: dict[int, float] = {}
         self.statuses: dict[int, float] = {}
+        self.dropped: set[int] = set()               # frames with a dropped status (detector or estimator)
         if images:
+            self.node.create_subscription(TrackingStatus, 'keypoints/detector_status', self._detector_status, qos)
             self.node.create_subscription(Image, 'image', lambda m: self._got(self.inputs, m),
                                           QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT))
         else:
             self.node.create_subscription(Keypoints2D, 'keypoints', lambda m: self._got(self.inputs, m), qos)
         self.node.create_subscription(JointState, 'joint_states', lambda m: self._got(self.outputs, m), qos)
-        self.node.create_subscription(TrackingStatus, 'motion/status', lambda m: self._got(self.statuses, m), qos)
+        self.node.create_subscription(TrackingStatus, 'motion/status', self._status, qos)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
+
+    def _status(self, msg):
+        self._got(self.statuses, msg)
+        if msg.reason == 'dropped':
+            self.dropped.add(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+
+    def _detector_status(self, msg):
+        if msg.reason == 'dropped':              # the image never reached the detector: its only status
+            self._status(msg)
 
     def _got(self, table, msg):
         table.setdefault(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, time.monotonic())
@@ -141,17 +157,21 @@ class _Probe:
             self.executor.spin_once(timeout_sec=0.05)
 
     def reset(self):
-        self.inputs, self.outputs, self.statuses = {}, {}, {}
+        self.inputs, self.outputs, self.statuses, self.dropped = {}, {}, {}, set()
 
     def accounting(self) -> dict:
-        """Input frames with joint_states, with only a status (no pose), and with neither. An input
-        counts when the probe saw it or any output stamped with it (a probe subscription can miss
-        a message the graph got, the first ones before discovery settles above all)."""
+        """Input frames with joint_states, with only a status (no pose; ``dropped``: of those, the
+        frames with a dropped status), and with neither (``no_status``). An input counts when the
+        probe saw it or a status stamped with it (a probe subscription can miss a message the
+        graph got, the first ones before discovery settles above all)."""
         outs, sts = self.outputs, self.statuses
-        ins = set(self.inputs) | set(outs) | set(sts)
-        return {'frames_in': len(ins), 'frames_out': len(outs),
+        ins = set(self.inputs) | set(sts)          # every input frame's status carries its stamp
+        return {'frames_in': len(ins), 'frames_out': len(ins & set(outs)),
+                # joint_states between the input stamps: the tracker's 30 Hz frames where an input was lost
+                'filled_in': len(set(outs) - ins),
                 'no_pose': sum(1 for s in ins if s in sts and s not in outs),
-                'dropped': sum(1 for s in ins if s not in sts and s not in outs)}
+                'dropped': sum(1 for s in ins if s in self.dropped and s not in outs),
+                'no_status': sum(1 for s in ins if s not in sts and s not in outs)}
 
     def close(self):
         self._stop.set()
@@ -219,6 +239,11 @@ def run_bench(bag: str | Path | None = None, body: str | Path | None = None, fas
             write_video_bag(src, image_bag, progress=False, start_s=100.0)
             results['video'] = str(video) if video else 'scikit-image astronaut, panned (generated)'
             cases.append(('images_30hz', image_bag, None, 1.0, True))
+            if not video:
+                hd = person_video(Path(tmp) / 'person_1080p.avi', size=(1920, 1080))
+                hd_bag = Path(tmp) / 'images_1080p'
+                write_video_bag(hd, hd_bag, progress=False, start_s=100.0)
+                cases.append(('images_1080p_30hz', hd_bag, None, 1.0, True))
         for name, b, bd, rate, img in cases:
             probe = _Probe(images=img)
             try:
@@ -230,7 +255,7 @@ def run_bench(bag: str | Path | None = None, body: str | Path | None = None, fas
             print(f'{name:>15}: offered {r["offered_hz"]:.0f} Hz, {r["frames_out"]}/{r["frames_in"]} frames out, '
                   f'sustained {r["sustained_fps"]:.1f} fps, latency p50 {lat["p50"]} ms p95 {lat["p95"]} ms '
                   f'max {lat["max"]} ms, {r["late"]} late (> {late_ms:.0f} ms), {r["no_pose"]} without a pose, '
-                  f'dropped {r["dropped"]}; CPU % '
+                  f'dropped {r["dropped"]} (with a status), {r["no_status"]} without any status; CPU % '
                   + ', '.join(f'{n} {v}' for n, v in sorted(r['cpu_percent'].items())), flush=True)
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)

@@ -239,7 +239,9 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0, frames=None
     fig.savefig(out / 'contacts_and_error.png', dpi=100)
     plt.close(fig)
     files['contacts and error plot'] = out / 'contacts_and_error.png'
-    contact = [st for k, st in enumerate(done) if touching['left'][k] or touching['right'][k]]
+    # frames the tracker followed (a failed frame is re-seeded) with a foot in contact
+    contact = [st for k, st in enumerate(done) if (touching['left'][k] or touching['right'][k])
+               and st in run['status'] and run['status'][st].success]
     return {'files': files, 'frames_out': len(run['joints']), 'simulated': len(done),
             'contact_frames': len(drawn),
             'success': float(np.mean(ok)) if ok else 0.0,

@@ -279,7 +279,7 @@ def run_video(video: str | Path, out_dir: str | Path = 'build/video', *, height:
           + f'\n  tracked ok: {ok} of {n_in} frames ({100 * ok / max(n_in, 1):.1f} %), {drawn["frames_out"]} '
           f'joint_states out'
           + (f'\n  {camera_line}' if camera_line else '')
-          + (f'\n  feet against the floor while in contact: lowest point of the body median '
+          + (f'\n  feet against the floor in tracked frames with a foot in contact: lowest point of the body median '
              f'{np.median(contact):.1f} mm, 95 % within {np.percentile(np.abs(contact), 95):.1f} mm '
              f'({len(contact)} frames)' if len(contact) else '')
           + f'\n  speed: {playing}{n_in / wall:.1f} frames/s over the whole graph run ({wall:.1f} s, start-up '

@@ -158,3 +158,28 @@ def estimate_camera_from_feet(keypoints: np.ndarray, fx: float, fy: float, cx: f
         message = (f'median residual {100 * residual:.1f} % of the body\'s image height (at most '
                    f'{100 * max_residual:.0f} %): the person does not stand on a flat floor in these frames')
     return CameraEstimate(h, pitch, roll, int(len(use)), residual, ok, message)
+
+
+def estimate_height_from_feet(keypoints: np.ndarray, fx: float, fy: float, cx: float, cy: float,
+                              heights: BodyHeights, pitch_deg: float, roll_deg: float, min_frames: int = 5,
+                              max_residual: float = 0.15) -> CameraEstimate:
+    """The camera height above the surface a person stands on, the pitch and roll known (a person
+    who stepped onto or off a raised surface: the support moved, the camera did not turn)."""
+    from scipy.optimize import least_squares
+    kp = np.asarray(keypoints, dtype=np.float64).reshape(-1, 17, 3)
+    use = select_frames(kp)
+    if len(use) < min_frames:
+        return CameraEstimate(float('nan'), pitch_deg, roll_deg, int(len(use)), float('nan'), False,
+                              f'{len(use)} frames show the ankles, hips and shoulders (need {min_frames})')
+    kp = kp[use]
+    mid = lambda pair: kp[:, list(pair), :2].mean(axis=1)  # noqa: E731
+    ankle, hip, shoulder = mid(_ANKLES), mid(_HIPS), mid(_SHOULDERS)
+    scale = np.maximum(np.linalg.norm(shoulder - ankle, axis=1), 1.0)
+    obs, rays = np.stack([hip, shoulder], axis=1), _rays(ankle, fx, fy, cx, cy)
+    fun = lambda p: _residuals([p[0], pitch_deg, roll_deg], rays, obs, scale, heights, (fx, fy, cx, cy))  # noqa: E731
+    best = min((least_squares(fun, [h0], bounds=([HEIGHT_RANGE[0]], [HEIGHT_RANGE[1]]), loss='soft_l1',
+                              f_scale=0.02) for h0 in (0.8, 2.0, 4.0)), key=lambda r: r.cost)
+    residual = float(np.median(np.linalg.norm(fun(best.x).reshape(len(use), -1, 2), axis=-1)))
+    ok = residual <= max_residual
+    return CameraEstimate(float(best.x[0]), pitch_deg, roll_deg, int(len(use)), residual, ok,
+                          '' if ok else f'median residual {100 * residual:.1f} % of the body\'s image height')

@@ -101,3 +101,18 @@ def test_extrinsics_in_three_forms_agree():
         camera_pose_from_extrinsics(list(axis * angle), [0.0])
     with pytest.raises(MotionError, match='not a rotation'):
         camera_pose_from_extrinsics(list(2 * rot.ravel()), list(t))
+
+
+def test_the_support_surface_under_a_person_who_stepped_up(standing):
+    """The same camera, the person 0.9 m higher (on a box): the height above the new support."""
+    from physguide_perception.camera_estimate import estimate_height_from_feet
+    hum, coco = standing
+    rot, pos = camera_pose_from_parameters(2.0, 12.0, 2.0)
+    cam = Camera(1920, 1080, 1400.0, 1400.0, 960.0, 540.0, rot, pos)
+    raised = coco + np.array([0.0, 0.0, 0.9])
+    uv, _ = cam.project(raised)
+    kp = np.concatenate([uv, np.ones((len(uv), 17, 1))], -1)
+    est = estimate_height_from_feet(kp[:8], cam.fx, cam.fy, cam.cx, cam.cy, BodyHeights.of_humanoid(hum), 12.0, 2.0)
+    assert est.ok and abs(est.height - 1.1) < 0.02, est
+    assert not estimate_height_from_feet(kp[:2], cam.fx, cam.fy, cam.cx, cam.cy, BodyHeights.of_humanoid(hum),
+                                         12.0, 2.0).ok

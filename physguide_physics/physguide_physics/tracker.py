@@ -62,6 +62,10 @@ class TrackerConfig:
     max_root_speed: float = 15.0      #: reference root speed above this (m/s) is invalid
     reseed_on_floor: bool = True      #: (re-)seed with the lowest point on the floor, not only out of it: a
                                       #: reference floating above the floor would drop the character and fail again
+    reseed_blend: int = 15            #: after a re-seed the output glides from where the failed character was
+                                      #: to the re-seeded one over up to this many frames, removing at most half
+                                      #: the reference's motion per frame (at least 1 cm; 0: jump at once);
+                                      #: a root more than 1 m away (the reference teleported) jumps at once
 
 
 @dataclass
@@ -88,6 +92,29 @@ class TrackResult:
     contacts: list                   #: (N,) lists of ContactInfo, one per monitored body
     resets: int                      #: resets in this window
     residual: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))  #: (N, 6) mean residual wrench
+
+
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of quaternions w x y z."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+
+
+def _qconj(q: np.ndarray) -> np.ndarray:
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+def _qpow(q: np.ndarray, w: float) -> np.ndarray:
+    """The rotation ``q`` scaled to the fraction ``w`` of its angle (slerp from identity)."""
+    q = q if q[0] >= 0 else -q
+    angle = 2.0 * np.arccos(np.clip(q[0], -1.0, 1.0))
+    s = np.sin(angle / 2)
+    if s < 1e-9:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    axis = q[1:] / s
+    return np.concatenate([[np.cos(w * angle / 2)], np.sin(w * angle / 2) * axis])
 
 
 def _friction_cone(forces: np.ndarray, mu: float) -> np.ndarray:
@@ -131,6 +158,7 @@ class Tracker:
         self.ctrl_hi = m.actuator_ctrlrange[:, 1].copy()
         self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._committed = None
+        self._glide_committed, self._glide_i_committed, self._last_out, self._last_ref = None, 0, None, None
         self._jacp = np.zeros((3, self.nv))
         # residual PD constants (see _residual)
         inertia = self.mass * self.height ** 2 / 12.0
@@ -185,6 +213,7 @@ class Tracker:
     def reset(self) -> None:
         """Forget the committed state: the next :meth:`simulate` starts at its first valid frame."""
         self._committed = None
+        self._glide_committed, self._glide_i_committed, self._last_out, self._last_ref = None, 0, None, None
 
     @property
     def committed(self) -> bool:
@@ -323,6 +352,31 @@ class Tracker:
         return out
 
     # --- the loop ---------------------------------------------------------------------------------
+    def _glide(self, out_prev, ref_prev, ref_k, q_seed, err: float):
+        """The output's glide after a re-seed: (offset of position and hinges, root rotation offset,
+        frames). The output continues from the previous frame as the reference moves and reaches the
+        re-seeded character removing at most half the reference's motion per frame (at least 1 cm)."""
+        want = out_prev.copy()
+        want[:3] += ref_k[:3] - ref_prev[:3]
+        want[7:] += ref_k[7:] - ref_prev[7:]
+        offset = want - q_seed
+        # rotation that takes the re-seeded root orientation to the continued one
+        q_want = _qmul(_qmul(ref_k[3:7], _qconj(ref_prev[3:7])), out_prev[3:7])
+        q_off = _qmul(q_want, _qconj(q_seed[3:7]))
+        step = max(0.5 * float(np.linalg.norm(ref_k[:3] - ref_prev[:3])), 0.01)
+        frames = int(min(self.config.reseed_blend, np.ceil(max(err, np.linalg.norm(offset[:3])) / step)))
+        return offset, q_off / np.linalg.norm(q_off), frames
+
+    @staticmethod
+    def _glided(q: np.ndarray, glide, i: int) -> np.ndarray:
+        offset, q_off, frames = glide
+        w = 1.0 - i / frames
+        out = q.copy()
+        out[:3] += w * offset[:3]
+        out[7:] += w * offset[7:]
+        out[3:7] = _qmul(_qpow(q_off, w), q[3:7])
+        return out
+
     def simulate(self, reference: np.ndarray, commit: int = 0) -> TrackResult:
         """Track (N, nq) reference frames from the committed state; commit the first ``commit``."""
         mj, m, d, cfg = self._mj, self.model, self.data, self.config
@@ -360,6 +414,9 @@ class Tracker:
         residuals = np.zeros((n, 6))
         resets = 0
         committed = self._committed if commit == 0 else None
+        glide, glide_i = (self._glide_committed if not fresh else None), self._glide_i_committed
+        committed_glide = (self._glide_committed, self._glide_i_committed, self._last_out, self._last_ref)
+        last_out, last_ref = (self._last_out, self._last_ref) if not fresh else (None, None)
         prev_ref = prev if prev is not None else ref[0]
         res = np.zeros(6)
         for k in range(n):
@@ -401,7 +458,21 @@ class Tracker:
                 self.seed_state_from(ref[k], ref_qvel[k])
                 resets += 1
                 sites = ref_sites       # err stays the error that failed the frame, not the re-seeded one
+                glide = None
+                if cfg.reseed_blend > 0 and last_out is not None and np.linalg.norm(last_out[:3] - d.qpos[:3]) < 1.0:
+                    glide, glide_i = self._glide(last_out, last_ref, ref[k], d.qpos.copy(),
+                                                 err if np.isfinite(err) else 0.0), 0
             out_q[k] = d.qpos
+            if glide is not None:
+                if glide_i < glide[2]:
+                    out_q[k] = self._glided(d.qpos, glide, glide_i)
+                    rd.qpos[:] = out_q[k]
+                    mj.mj_kinematics(self.ref_model, rd)
+                    sites = self._sites(rd)
+                    glide_i += 1
+                if glide_i >= glide[2]:
+                    glide = None
+            last_out, last_ref = out_q[k].copy(), ref[k].copy()
             out_j[k] = sites if reason != 'unstable' else ref_sites
             errors[k] = err if np.isfinite(err) else -1.0
             success[k] = reason == 'ok'
@@ -409,7 +480,9 @@ class Tracker:
             contacts.append(self.contacts())
             if k + 1 == commit:
                 committed = self._get_state()
+                committed_glide = (glide, glide_i, last_out, last_ref)
         self._committed = committed
+        self._glide_committed, self._glide_i_committed, self._last_out, self._last_ref = committed_glide
         return TrackResult(out_q, out_j, success, errors, reasons, contacts, resets, residuals)
 
     def seed_state_from(self, qpos: np.ndarray, qvel: np.ndarray) -> None:

@@ -112,3 +112,32 @@ def test_walking_clip_from_the_test_split(mocap_dir):
     stance = np.array([any(c.in_contact for c in cs if 'ankle' in c.body or 'foot' in c.body)
                        for cs in res.contacts])
     assert stance.mean() > 0.8
+
+
+def test_a_reseed_joins_the_motion_without_a_jump(standing):
+    """The runaway reference again: each failed frame re-seeds the character on the reference. The
+    output glides there: no step beyond the reference's own motion, where an instant re-seed jumps."""
+    from physguide_perception.motion import Kinematics
+    from physguide_physics.tracker import TrackerConfig
+    hum, _ = standing
+    kin = Kinematics(hum)
+    ref = np.tile(hum.rest_qpos(), (60, 1))
+    ref[20:, 1] += np.arange(40) * 4.0 / 30.0
+    ref_step = np.linalg.norm(np.diff(kin(ref)[0], axis=0), axis=-1).mean(axis=1)
+    extra = {}
+    for blend in (0, 15):
+        tr = Tracker(hum, TrackerConfig(reseed_blend=blend))
+        res = tr.simulate(ref, commit=0)
+        assert res.resets > 0
+        step = np.linalg.norm(np.diff(kin(res.qpos)[0], axis=0), axis=-1).mean(axis=1)
+        extra[blend] = float(np.max(step - ref_step))                 # the jump beyond the reference's motion
+        np.testing.assert_allclose(kin(res.qpos)[0], res.joints, atol=0.02)   # joints follow the output
+    assert extra[15] <= ref_step.max(), extra
+    assert extra[0] > ref_step.max(), extra                          # without the glide: a jump
+    # the glide carries across windows (the estimator commits a few frames per call)
+    tr = Tracker(hum, TrackerConfig(reseed_blend=15))
+    parts = [tr.simulate(ref[k:k + 4], commit=4) for k in range(0, 60, 4)]
+    assert sum(p.resets for p in parts) > 0
+    q = np.concatenate([p.qpos for p in parts])
+    step = np.linalg.norm(np.diff(kin(q)[0], axis=0), axis=-1).mean(axis=1)
+    assert float(np.max(step - ref_step)) <= ref_step.max()

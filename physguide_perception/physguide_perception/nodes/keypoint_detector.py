@@ -86,6 +86,11 @@ class KeypointDetectorNode(CheckedParameters, Node):
         d('publish_world', True, ParameterDescriptor(
             description='also publish the detector\'s 3D keypoints (keypoints/world) for every image',
             read_only=True))
+        d('switch_distance', 1.0, ParameterDescriptor(
+            description='a detection whose box centre lies this many box heights from the last one, or whose box '
+                        'is less than half or more than twice as tall, is another person: person_id goes up by one '
+                        'and the image\'s status is person_switched (the estimator restarts its track)',
+            read_only=True))
         d('drop_after_s', 5.0, ParameterDescriptor(
             description='a camera_info whose image has not come this long after it counts its image dropped',
             read_only=True))
@@ -119,6 +124,9 @@ class KeypointDetectorNode(CheckedParameters, Node):
         self._processed: deque = deque(maxlen=2000)    # recent image stamps, and as a set
         self._processed_set: set[int] = set()
         self._drop_after = float(p('drop_after_s').value)
+        self._switch = float(p('switch_distance').value)
+        self._last_box: np.ndarray | None = None      # x0 y0 x1 y1 of the last detection
+        self.person_id = 0
         self._info_arrival: dict[int, float] = {}
         self.create_timer(0.5, self._check_late)
         self._last_stamp: int | None = None
@@ -165,7 +173,13 @@ class KeypointDetectorNode(CheckedParameters, Node):
             reason, text = err.reason, str(err)
         except (DetectorError, RuntimeError, ValueError) as err:   # mediapipe raises RuntimeError / ValueError
             reason, text = 'detector_error', f'detector failed: {err}'
-        if reason not in ('ok', 'no_person'):
+        switched = ''
+        if keypoints is not None:
+            switched = self._follow(keypoints)
+            if switched:
+                reason, text = 'person_switched', switched
+                self.get_logger().warning(f'image {stamp} ns: {switched}', throttle_duration_sec=1.0)
+        if reason not in ('ok', 'no_person', 'person_switched'):
             self.get_logger().warning(f'image {stamp} ns rejected: {reason}: {text}', throttle_duration_sec=1.0)
         self.counts[reason] = self.counts.get(reason, 0) + 1
         if keypoints is not None:
@@ -173,20 +187,38 @@ class KeypointDetectorNode(CheckedParameters, Node):
                 keypoints = keypoints.copy()
                 keypoints[:, 0] *= out_size[0] / image_size[0]
                 keypoints[:, 1] *= out_size[1] / image_size[1]
-            self._pub.publish(coco17_to_keypoints_msg(msg.header, keypoints, out_size, person_id=0))
+            self._pub.publish(coco17_to_keypoints_msg(msg.header, keypoints, out_size, person_id=self.person_id))
         else:
             self._pub.publish(empty_keypoints_msg(msg.header, out_size))
         if self._world is not None:
             world = self.detector.last_world if keypoints is not None else None
-            self._world.publish(world_to_keypoints3d_msg(msg.header, world, person_id=0))
+            self._world.publish(world_to_keypoints3d_msg(msg.header, world, person_id=self.person_id))
         status = TrackingStatus()
         status.header = msg.header
-        status.success = reason == 'ok'
+        status.success = reason in ('ok', 'person_switched')
         status.tracking_error = -1.0
         status.reason = reason
-        status.message = text if keypoints is None else \
+        status.message = text if keypoints is None or switched else \
             f'{int(np.sum(keypoints[:, 2] >= 0.5))} of 17 keypoints at confidence >= 0.5'
         self._status.publish(status)
+
+    def _follow(self, keypoints: np.ndarray) -> str:
+        """'' for the same person as the last detection; else why it is another (person_id goes up)."""
+        seen = keypoints[keypoints[:, 2] >= 0.3, :2]
+        if len(seen) < 4:
+            return ''
+        box = np.array([*seen.min(axis=0), *seen.max(axis=0)])
+        last, self._last_box = self._last_box, box
+        if last is None:
+            return ''
+        h0, h1 = max(last[3] - last[1], 1.0), max(box[3] - box[1], 1.0)
+        move = float(np.linalg.norm((box[:2] + box[2:]) / 2 - (last[:2] + last[2:]) / 2)) / max(h0, h1)
+        ratio = h1 / h0
+        if move <= self._switch and 0.5 <= ratio <= 2.0:
+            return ''
+        self.person_id += 1
+        return (f'another person (person_id {self.person_id}): the detection moved {move:.2f} box heights and '
+                f'its height changed x{ratio:.2f} since the last one')
 
     def _check_late(self) -> None:
         now = time.monotonic()

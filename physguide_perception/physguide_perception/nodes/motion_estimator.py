@@ -79,6 +79,10 @@ from ..sampling import EstimatorConfig, SamplerConfig, SlidingWindowEstimator, T
 from ..undistort import DistortionError, has_distortion, undistort_pixels
 
 
+#: floor estimates (each over floor_from_feet_s of frames) tried after a person switch
+FLOOR_TRIES = 4
+
+
 class ServiceTracker:
     """Tracker backend over the ``track_motion`` service (called from the worker thread).
 
@@ -207,6 +211,10 @@ class MotionEstimatorNode(CheckedParameters, Node):
             description='the networks\' frame rate (Hz; the data set\'s): input at any rate is resampled to it '
                         'from the stamps, results come back at the input stamps. Keep physics_tracker.fps equal',
             floating_point_range=[FloatingPointRange(from_value=1.0, to_value=1000.0)], **ro))
+        d('floor_from_feet_s', 0.5, ParameterDescriptor(
+            description='with camera_from_feet: when another person is followed (person_id changes) the track '
+                        'restarts and the height of the surface under the new person\'s feet is estimated over '
+                        'this long (pitch and roll kept); 0: keep the floor', **ro))
         d('frame_id', 'world', ParameterDescriptor(description='world frame of the outputs', **ro))
         d('track_timeout_s', 5.0, ParameterDescriptor(description='wait for track_motion at most this long', **ro))
         d('flush_after_s', 0.5, ParameterDescriptor(description='commit pending frames after this long '
@@ -249,6 +257,12 @@ class MotionEstimatorNode(CheckedParameters, Node):
         # estimate the camera from the feet unless extrinsics fix it (a camera_pose message also stops it)
         self._feet_pending = bool(gp('camera_from_feet')) and extrinsics is None
         self.feet_span = float(gp('camera_from_feet_s'))
+        self.floor_span = float(gp('floor_from_feet_s'))
+        self._feet_estimate = None           # the CameraEstimate in use (camera_source 'feet')
+        self._person: int | None = None      # person_id of the track
+        self._floor_frames: list = []        # (msg, verdict) held while the new floor is estimated
+        self._floor_pending = False
+        self._floor_tries = 0                # failed floor estimates since the last person switch
         self.frame_id = gp('frame_id')
         self.flush_after = float(gp('flush_after_s'))
         self.backend = ServiceTracker(self, self.humanoid.qpos_names(), float(gp('track_timeout_s')),
@@ -331,11 +345,12 @@ class MotionEstimatorNode(CheckedParameters, Node):
         # unfinished_tasks counts queued items until the worker has published their outputs, so a
         # graph that drains on busy() cannot stop between a commit and its messages
         return (self._queue.unfinished_tasks > 0 or self._flushing.is_set() or bool(self._waiting)
+                or bool(self._floor_frames)
                 or (self.estimator is not None and self.estimator.pending > 0))
 
     def pending_frames(self) -> int:
         """Input frames without a status yet: queued, waiting for camera_info, or not yet final."""
-        return (self._queued_frames + len(self._waiting)
+        return (self._queued_frames + len(self._waiting) + len(self._floor_frames)
                 + (self.estimator.pending if self.estimator is not None else 0))
 
     def destroy_node(self):
@@ -352,6 +367,9 @@ class MotionEstimatorNode(CheckedParameters, Node):
                 if (self._feet_pending and self._waiting and self._camera_info is not None
                         and time.monotonic() - self._last_input > self.flush_after):
                     self._camera_from_feet()             # the input paused: estimate from what came
+                if (self._floor_frames and self._last_input is not None
+                        and time.monotonic() - self._last_input > self.flush_after):
+                    self._guarded(self._floor_from_feet)
                 while (self._camera_info is None and self._waiting
                        and time.monotonic() - self._waiting[0][0] > self.camera_wait):
                     _, old, _ = self._waiting.pop(0)
@@ -464,6 +482,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
         if est.ok:
             self.rotation, self.position = camera_pose_from_parameters(est.height, est.pitch_deg, est.roll_deg, 0.0)
             self.camera_source = 'feet'
+            self._feet_estimate = est
             self.get_logger().info(f'camera from the feet over {len(self._waiting)} frames: {est.describe()}')
         else:
             self.get_logger().warning(f'camera not estimated from the feet ({est.message}); using the camera_* '
@@ -480,6 +499,51 @@ class MotionEstimatorNode(CheckedParameters, Node):
             self.get_logger().error(f'keypoints used as they are: {err}', throttle_duration_sec=5.0)
             return x, y
         return uv[:, 0], uv[:, 1]
+
+    def _floor_from_feet(self) -> None:
+        """The surface under the new person's feet (pitch and roll kept), then the held frames."""
+        from ..camera_estimate import estimate_height_from_feet
+        held, self._floor_frames = self._floor_frames, []
+        self._floor_pending = False
+        kps = []
+        for msg, verdict in held:
+            if verdict.ok:
+                kp = np.array(verdict.keypoints, dtype=np.float64)
+                kp[:, 0], kp[:, 1] = self._undistort(kp[:, 0], kp[:, 1])
+                kps.append(kp)
+        k = np.asarray(self._camera_info['k'], dtype=np.float64).reshape(3, 3)
+        old = self._feet_estimate
+        est = estimate_height_from_feet(np.array(kps).reshape(-1, 17, 3), k[0, 0], k[1, 1], k[0, 2], k[1, 2],
+                                        BodyHeights.of_humanoid(self.humanoid), old.pitch_deg, old.roll_deg)
+        if est.ok:
+            self.get_logger().info(f'support surface under the new person: {self.position[2] - est.height:+.2f} m '
+                                   f'from the last one (camera {est.height:.2f} m above it, {est.frames} frames)')
+            if self._floor_tries:                # frames went on with the old floor meanwhile: a new track
+                self._emit(self.estimator.flush())
+                self.estimator.reset()
+            self.rotation, self.position = camera_pose_from_parameters(est.height, old.pitch_deg, old.roll_deg, 0.0)
+            self._set_camera(self._camera_info)
+            self._floor_tries = 0
+        else:
+            self._floor_tries += 1
+            retry = self._floor_tries < FLOOR_TRIES
+            self.get_logger().warning(f'support surface not estimated ({est.message}); '
+                                      + ('trying again on the next frames' if retry else 'the floor stays'))
+            if not retry:
+                self._floor_tries = 0
+        for msg, verdict in held:
+            self._guarded(lambda: self._push(msg, verdict, held=True), msg.header)
+        if self._floor_tries:                    # not found yet: the next frames try again
+            self._floor_pending = True
+
+    def _new_person(self, msg: Keypoints2D, stamp: int) -> None:
+        """The detector follows another person: commit the old track, start a new one."""
+        self.get_logger().warning(f'person_id {self._person} -> {msg.person_id}: another person, the track restarts')
+        self._emit(self.estimator.flush())
+        self.estimator.reset()
+        self._input_notes[stamp] = f'another person (person_id {msg.person_id}): the track restarts'
+        if self.camera_source == 'feet' and self.floor_span > 0 and self._feet_estimate is not None:
+            self._floor_pending = True
 
     def _on_keypoints(self, msg: Keypoints2D) -> None:
         x, y, c, size, stamp = keypoints_msg_to_arrays(msg)
@@ -503,8 +567,19 @@ class MotionEstimatorNode(CheckedParameters, Node):
             return
         self._push(msg, verdict)
 
-    def _push(self, msg: Keypoints2D, verdict) -> None:
+    def _push(self, msg: Keypoints2D, verdict, held: bool = False) -> None:
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if not held:                 # a frame as it arrives (not one released after the floor estimate)
+            if msg.person_id >= 0 and verdict.ok and not self._floor_pending:
+                if self._person is not None and msg.person_id != self._person:
+                    self._guarded(lambda: self._new_person(msg, stamp), msg.header)
+                self._person = msg.person_id
+            if self._floor_pending:
+                self._floor_frames.append((msg, verdict))
+                first = self._floor_frames[0][0].header.stamp
+                if stamp - (first.sec * 1_000_000_000 + first.nanosec) >= self.floor_span * 1e9:
+                    self._floor_from_feet()
+                return
         if verdict.ok:
             kp = np.array(verdict.keypoints, dtype=np.float64)
             kp[:, 0], kp[:, 1] = self._undistort(kp[:, 0], kp[:, 1])       # camera_info is known here
