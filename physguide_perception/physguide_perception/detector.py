@@ -200,6 +200,38 @@ class MediaPipePoseDetector(Detector):
             self._pose = None
 
 
+def crop_box(width: int, height: int, region) -> tuple[int, int, int, int] | None:
+    """Pixel box (x0, y0, x1, y1) of ``region`` (x0, y0, x1, y1 as fractions of the image); None for
+    the whole image (an empty region, or [0, 0, 1, 1]). DetectorError for a region that is not a
+    box inside the image."""
+    r = [float(v) for v in (region or [])]
+    if not r or r == [0.0, 0.0, 1.0, 1.0]:
+        return None
+    if len(r) != 4 or not all(0.0 <= v <= 1.0 for v in r) or r[2] <= r[0] or r[3] <= r[1]:
+        raise DetectorError(f'region {r}: give x0 y0 x1 y1 as fractions of the image, 0 <= x0 < x1 <= 1 and '
+                            '0 <= y0 < y1 <= 1')
+    x0, y0 = int(r[0] * width), int(r[1] * height)
+    x1, y1 = max(x0 + 1, int(round(r[2] * width))), max(y0 + 1, int(round(r[3] * height)))
+    return x0, y0, x1, y1
+
+
+def detect_in_region(detector: Detector, rgb: np.ndarray, region) -> np.ndarray | None:
+    """The person ``detector`` finds inside ``region`` of the image (see :func:`crop_box`), in the
+    whole image's pixels; only that part of the image is looked at, so whoever stands elsewhere
+    is not followed."""
+    box = crop_box(rgb.shape[1], rgb.shape[0], region)
+    if box is None:
+        return detector.detect(rgb)
+    x0, y0, x1, y1 = box
+    kp = detector.detect(np.ascontiguousarray(rgb[y0:y1, x0:x1]))
+    if kp is None:
+        return None
+    kp = kp.copy()
+    kp[:, 0] += x0
+    kp[:, 1] += y0
+    return kp
+
+
 #: detector implementations by name (the ``detector`` parameter of the node)
 DETECTORS = {'mediapipe_pose': (MediaPipePoseDetector, MediaPipeConfig)}
 

@@ -161,3 +161,22 @@ def test_settings_are_checked_and_missing_models_refused():
         pytest.skip('this mediapipe install has the lite model')
     with pytest.raises(DetectorError, match=r'not in the installed mediapipe package \(shipped: 1\)'):
         MediaPipePoseDetector(MediaPipeConfig(model_complexity=0))
+
+
+def test_a_region_chooses_whom_to_look_at(static_detector):
+    from physguide_perception.detector import DetectorError, crop_box, detect_in_region
+    static_detector, _ = static_detector
+    astro = data.astronaut()
+    wide = np.full((512, 1024, 3), 40, np.uint8)
+    wide[:, 512:] = astro                                    # the person in the right half only
+    full = static_detector.detect(wide)
+    assert full is not None
+    assert detect_in_region(static_detector, wide, [0.0, 0.0, 0.5, 1.0]) is None       # nobody on the left
+    right = detect_in_region(static_detector, wide, [0.5, 0.0, 1.0, 1.0])
+    assert right is not None and (right[right[:, 2] > 0.5, 0] > 512).all()             # whole-image pixels
+    face = slice(0, 5)                                        # the face (the body below is cut off here)
+    assert np.abs(right[face, :2] - full[face, :2]).max() < 12.0
+    assert crop_box(100, 50, [0, 0, 1, 1]) is None and crop_box(100, 50, []) is None
+    assert crop_box(100, 50, [0.25, 0.5, 0.75, 1.0]) == (25, 25, 75, 50)
+    with pytest.raises(DetectorError, match='fractions'):
+        crop_box(100, 50, [0.5, 0.0, 0.4, 1.0])

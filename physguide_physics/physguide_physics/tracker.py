@@ -62,8 +62,9 @@ class TrackerConfig:
     max_root_speed: float = 15.0      #: reference root speed above this (m/s) is invalid
     reseed_on_floor: bool = True      #: (re-)seed with the lowest point on the floor, not only out of it: a
                                       #: reference floating above the floor would drop the character and fail again
-    reseed_blend: int = 15            #: after a re-seed the output glides from where the failed character was
-                                      #: to the re-seeded one over up to this many frames, removing at most half
+    reseed_blend: int = 15            #: after a re-seed the published output (TrackResult.output) glides from
+                                      #: where the failed character was to the re-seeded one over up to this
+                                      #: many frames, removing at most half
                                       #: the reference's motion per frame (at least 1 cm; 0: jump at once);
                                       #: a root more than 1 m away (the reference teleported) jumps at once
 
@@ -92,6 +93,8 @@ class TrackResult:
     contacts: list                   #: (N,) lists of ContactInfo, one per monitored body
     resets: int                      #: resets in this window
     residual: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))  #: (N, 6) mean residual wrench
+    output: np.ndarray | None = None  #: (N, nq) what to publish: ``qpos``, except after a re-seed, where it
+                                      #: glides from the failed character to the re-seeded one (reseed_blend)
 
 
 def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -407,6 +410,7 @@ class Tracker:
             first = int(np.argmax(valid))
             self.seed(ref[first], ref_qvel[first])
         out_q = np.empty((n, self.nq))
+        shown = np.empty((n, self.nq))          # the published output (out_q, glided after a re-seed)
         out_j = np.empty((n, len(JOINTS), 3))
         success = np.zeros(n, dtype=bool)
         errors = np.zeros(n)
@@ -463,16 +467,14 @@ class Tracker:
                     glide, glide_i = self._glide(last_out, last_ref, ref[k], d.qpos.copy(),
                                                  err if np.isfinite(err) else 0.0), 0
             out_q[k] = d.qpos
+            shown[k] = d.qpos
             if glide is not None:
                 if glide_i < glide[2]:
-                    out_q[k] = self._glided(d.qpos, glide, glide_i)
-                    rd.qpos[:] = out_q[k]
-                    mj.mj_kinematics(self.ref_model, rd)
-                    sites = self._sites(rd)
+                    shown[k] = self._glided(d.qpos, glide, glide_i)
                     glide_i += 1
                 if glide_i >= glide[2]:
                     glide = None
-            last_out, last_ref = out_q[k].copy(), ref[k].copy()
+            last_out, last_ref = shown[k].copy(), ref[k].copy()
             out_j[k] = sites if reason != 'unstable' else ref_sites
             errors[k] = err if np.isfinite(err) else -1.0
             success[k] = reason == 'ok'
@@ -483,7 +485,7 @@ class Tracker:
                 committed_glide = (glide, glide_i, last_out, last_ref)
         self._committed = committed
         self._glide_committed, self._glide_i_committed, self._last_out, self._last_ref = committed_glide
-        return TrackResult(out_q, out_j, success, errors, reasons, contacts, resets, residuals)
+        return TrackResult(out_q, out_j, success, errors, reasons, contacts, resets, residuals, shown)
 
     def seed_state_from(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Re-seed the simulation (not the committed state) from a reference frame, lifted so

@@ -129,15 +129,15 @@ def test_a_reseed_joins_the_motion_without_a_jump(standing):
         tr = Tracker(hum, TrackerConfig(reseed_blend=blend))
         res = tr.simulate(ref, commit=0)
         assert res.resets > 0
-        step = np.linalg.norm(np.diff(kin(res.qpos)[0], axis=0), axis=-1).mean(axis=1)
+        step = np.linalg.norm(np.diff(kin(res.output)[0], axis=0), axis=-1).mean(axis=1)
         extra[blend] = float(np.max(step - ref_step))                 # the jump beyond the reference's motion
-        np.testing.assert_allclose(kin(res.qpos)[0], res.joints, atol=0.02)   # joints follow the output
+        assert np.abs(kin(res.qpos)[0] - res.joints).max() < 0.02      # qpos and joints: the simulation itself
     assert extra[15] <= ref_step.max(), extra
     assert extra[0] > ref_step.max(), extra                          # without the glide: a jump
     # the glide carries across windows (the estimator commits a few frames per call)
     tr = Tracker(hum, TrackerConfig(reseed_blend=15))
     parts = [tr.simulate(ref[k:k + 4], commit=4) for k in range(0, 60, 4)]
     assert sum(p.resets for p in parts) > 0
-    q = np.concatenate([p.qpos for p in parts])
+    q = np.concatenate([p.output for p in parts])
     step = np.linalg.norm(np.diff(kin(q)[0], axis=0), axis=-1).mean(axis=1)
     assert float(np.max(step - ref_step)) <= ref_step.max()

@@ -9,7 +9,8 @@ def cmd_video(args) -> int:
     from ..video import run_video
     return run_video(args.video, args.out, height=args.height, body=args.body, camera_info=args.camera_info,
                      fov_deg=args.fov, camera_pose=args.camera_pose, fps=args.fps, max_frames=args.max_frames,
-                     rate=args.rate, processes=args.processes, keep_bag=args.keep_bag, params=args.param,
+                     rate=args.rate, processes=args.processes, keep_bag=args.keep_bag,
+                     params=([('keypoint_detector.region', list(args.region))] if args.region else []) + args.param,
                      progress=not args.no_progress)
 
 
@@ -41,6 +42,9 @@ def add_arguments(sub) -> None:
                    help='where the camera stands: height (m), pitch_deg (down positive), roll_deg, yaw_deg; or '
                         'rotation (Rodrigues, quaternion w x y z or 3x3, world -> camera) and translation (m) of '
                         'x_cam = R x_world + t, world z up, floor at z = 0. Default: estimated from the feet')
+    v.add_argument('--region', type=float, nargs=4, metavar=('X0', 'Y0', 'X1', 'Y1'),
+                   help='follow the person inside this part of the image (fractions of the width and height); '
+                        'default: the whole image')
     v.add_argument('--fps', type=float, default=None, help='frame rate to stamp with, for files whose rate is wrong')
     v.add_argument('--max-frames', type=int, default=0, help='stop after this many frames (0: all)')
     v.add_argument('--rate', type=float, default=1.0,

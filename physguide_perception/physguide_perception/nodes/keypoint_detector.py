@@ -49,7 +49,7 @@ from physguide_msgs.msg import Keypoints2D, Keypoints3D, TrackingStatus
 
 from ..conversions import (coco17_to_keypoints_msg, empty_keypoints_msg, image_msg_to_rgb, stamp_to_ns,
                            world_to_keypoints3d_msg)
-from ..detector import DETECTORS, DetectorError, ImageError, make_detector
+from ..detector import DETECTORS, DetectorError, ImageError, crop_box, detect_in_region, make_detector
 
 _UNIT = [FloatingPointRange(from_value=0.0, to_value=1.0)]
 
@@ -86,6 +86,10 @@ class KeypointDetectorNode(CheckedParameters, Node):
         d('publish_world', True, ParameterDescriptor(
             description='also publish the detector\'s 3D keypoints (keypoints/world) for every image',
             read_only=True))
+        d('region', [0.0, 0.0, 1.0, 1.0], ParameterDescriptor(
+            description='the part of the image to look for the person in (x0 y0 x1 y1, fractions of the image): '
+                        'whom to follow when several people are in view; keypoints stay in the whole image\'s pixels',
+            read_only=True))
         d('switch_distance', 1.0, ParameterDescriptor(
             description='a detection whose box centre lies this many box heights from the last one, or whose box '
                         'is less than half or more than twice as tall, is another person: person_id goes up by one '
@@ -114,6 +118,8 @@ class KeypointDetectorNode(CheckedParameters, Node):
         self._status = self.create_publisher(TrackingStatus, 'keypoints/detector_status', out_qos)
         self._world = (self.create_publisher(Keypoints3D, 'keypoints/world', out_qos)
                        if p('publish_world').value else None)
+        self.region = list(p('region').value)
+        crop_box(16, 16, self.region)           # a bad region: DetectorError, the node fails to start
         self.detector = make_detector(str(p('detector').value), **settings)   # DetectorError: node fails to start
         self.create_subscription(Image, 'image', self._on_image, image_qos)
         self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info,
@@ -167,7 +173,7 @@ class KeypointDetectorNode(CheckedParameters, Node):
         keypoints = None
         try:
             rgb = image_msg_to_rgb(msg)
-            keypoints = self.detector.detect(rgb)
+            keypoints = detect_in_region(self.detector, rgb, self.region)
             reason, text = ('ok', '') if keypoints is not None else ('no_person', 'no person in this image')
         except ImageError as err:
             reason, text = err.reason, str(err)

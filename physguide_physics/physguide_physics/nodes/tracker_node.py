@@ -65,6 +65,9 @@ class TrackerNode(CheckedParameters, Node):
         d('fail_error', defaults.fail_error, ParameterDescriptor(
             description='mean joint distance (m) above which a frame fails and the character is re-seeded',
             **ro))
+        d('reseed_blend', defaults.reseed_blend, ParameterDescriptor(
+            description='after a re-seed the published pose glides into the re-seeded character over up to this '
+                        'many frames (0: it jumps)', integer_range=[IntegerRange(from_value=0, to_value=300)], **ro))
         d('frame_id', 'world', ParameterDescriptor(description='world frame of the outputs', **ro))
         d('publish_tf', True, ParameterDescriptor(description='publish world -> pelvis on /tf when tf2_ros '
                                                               'is installed'))
@@ -74,7 +77,8 @@ class TrackerNode(CheckedParameters, Node):
         cfg = TrackerConfig(fps=float(gp('fps').value), substeps=int(gp('substeps').value),
                             residual_force=float(gp('residual_force').value),
                             residual_torque=float(gp('residual_torque').value),
-                            fail_error=float(gp('fail_error').value))
+                            fail_error=float(gp('fail_error').value),
+                            reseed_blend=int(gp('reseed_blend').value))
         self.tracker = Tracker(self.humanoid, cfg)
         self.frame_id = gp('frame_id').value
         self._lock = threading.Lock()
@@ -139,9 +143,10 @@ class TrackerNode(CheckedParameters, Node):
     def _publish(self, req, res, k: int, frame: str) -> None:
         fps = self.tracker.config.fps
         hinges = self.humanoid.hinges
+        shown = res.output if res.output is not None else res.qpos     # glided after a re-seed
         for i in range(k):
             header = Header(stamp=req.frame_stamps[i], frame_id=frame)
-            q = res.qpos[i]
+            q = shown[i]
             prev = self._last_q if self._last_q is not None else q
             vel = (q[7:] - prev[7:]) * fps
             self._joints.publish(joint_state(header, hinges, q[7:], vel))
