@@ -118,6 +118,8 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0, frames=None
 
     from .datatools import _robot_silhouettes, _view
     cam = _camera(run['info'], run['camera_pose'])
+    # the camera pose in effect at each frame (a run whose estimator changed it: the floor moved)
+    changes = [(st, _camera(run['info'], pose)) for st, pose in run.get('camera_poses_by_stamp', [])]
     keypoints = {_ns(m.header.stamp): m for m in run['inputs']}
     if frames is None:
         w, h = int(run['info'].width), int(run['info'].height)
@@ -150,7 +152,8 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0, frames=None
         if st in sim:
             j, _, low = kin(sim[st][None], lowest=True)
             sim_joints[st], lowest[st] = j[0], low[0]
-            uv, depth = cam.project(j[0])
+            now = next((c for s0, c in reversed(changes) if s0 <= st), changes[0][1] if changes else cam)
+            uv, depth = now.project(j[0])
             for a, b in PARENTS_OF_SITES:
                 if depth[a] > 0.1 and depth[b] > 0.1:
                     cv2.line(img, tuple(int(v) for v in uv[b]), tuple(int(v) for v in uv[a]), (40, 160, 40), thick,

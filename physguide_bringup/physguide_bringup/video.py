@@ -139,6 +139,7 @@ def read_video_run(outputs: Path) -> dict:
         q = matrix_to_quat(rot.T)
         pose = NS(position=NS(x=pos[0], y=pos[1], z=pos[2]), orientation=NS(w=q[0], x=q[1], y=q[2], z=q[3]))
     return {'inputs': load('/keypoints'), 'info': infos[0], 'camera_pose': pose, 'gt': {},
+            'camera_poses_by_stamp': sorted((_ns(m.header.stamp), m.pose) for m in poses),
             'joints': {_ns(m.header.stamp): m for m in load('/joint_states')},
             'roots': {_ns(m.header.stamp): m.pose for m in load('/root_pose')},
             'contacts': {_ns(m.header.stamp): m for m in load('/contacts')},

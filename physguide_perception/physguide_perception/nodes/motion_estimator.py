@@ -263,6 +263,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
         self._floor_frames: list = []        # (msg, verdict) held while the new floor is estimated
         self._floor_pending = False
         self._floor_tries = 0                # failed floor estimates since the last person switch
+        self._camera_from = None             # stamp of the first frame the next camera pose applies to
         self.frame_id = gp('frame_id')
         self.flush_after = float(gp('flush_after_s'))
         self.backend = ServiceTracker(self, self.humanoid.qpos_names(), float(gp('track_timeout_s')),
@@ -432,7 +433,11 @@ class MotionEstimatorNode(CheckedParameters, Node):
         if self.estimator is None and self._feet_pending:
             self._maybe_camera_from_feet()       # the frames wait until the estimate is made
             return
-        self._publish_camera(camera)
+        first = self._camera_from
+        self._camera_from = None
+        if first is None and self._waiting:
+            first = self._waiting[0][1].header.stamp
+        self._publish_camera(camera, first)
         if self.estimator is None:
             inner = SlidingWindowEstimator(self.models, self.humanoid, camera, self.cfg, self.backend, seed=self.seed)
             self.estimator = ResampledEstimator(inner, rate=self.rate, make_stamp=_time_of)
@@ -442,8 +447,9 @@ class MotionEstimatorNode(CheckedParameters, Node):
         else:
             self.estimator.set_camera(camera)
 
-    def _publish_camera(self, camera) -> None:
-        """motion/camera_pose: the camera pose in use (latched), whenever it changes."""
+    def _publish_camera(self, camera, stamp=None) -> None:
+        """motion/camera_pose: the camera pose in use (latched), whenever it changes, stamped with the
+        first input frame it applies to (``stamp``; default the newest input)."""
         from physguide_physics.rotations import matrix_to_quat
         key = (tuple(np.round(np.asarray(camera.rotation).ravel(), 9)), tuple(np.round(camera.position, 9)))
         if key == getattr(self, '_camera_key', None):
@@ -451,7 +457,9 @@ class MotionEstimatorNode(CheckedParameters, Node):
         self._camera_key = key
         msg = PoseStamped()
         msg.header.frame_id = self.frame_id
-        msg.header.stamp = self.get_clock().now().to_msg()
+        if stamp is None:
+            stamp = _time_of(self._last_stamp) if self._last_stamp is not None else self.get_clock().now().to_msg()
+        msg.header.stamp = stamp
         p, q = camera.position, matrix_to_quat(np.asarray(camera.rotation).T)
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in p)
         msg.pose.orientation.w, msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z = \
@@ -522,6 +530,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
                 self._emit(self.estimator.flush())
                 self.estimator.reset()
             self.rotation, self.position = camera_pose_from_parameters(est.height, old.pitch_deg, old.roll_deg, 0.0)
+            self._camera_from = held[0][0].header.stamp
             self._set_camera(self._camera_info)
             self._floor_tries = 0
         else:
