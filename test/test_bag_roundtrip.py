@@ -129,3 +129,20 @@ def test_recorded_bag_carries_rosidl_type_hashes(tmp_path):
             assert md['type_description_hash'] == hashes[md['type']]
     assert len(hashes) == 5 and len(expected) == 7
     assert typestore() is typestore()
+
+
+def test_a_second_ctrl_c_does_not_cut_the_recording_short(tmp_path):
+    """A terminal's Ctrl-C reaches every process of the group, and ros2 launch signals its nodes
+    again: the recorder still finishes its bag (metadata written, messages readable)."""
+    import signal
+    import time
+    from physguide_bringup.bagio import bag_info
+    rec = start_physguide('bag', 'record', '-o', str(tmp_path / 'rec'), '/clock', '/joint_states', '/tf')
+    time.sleep(4.0)                                         # started and subscribed
+    rec.send_signal(signal.SIGINT)
+    time.sleep(0.005)                                       # (without the guard: no metadata at 2-10 ms,
+    rec.send_signal(signal.SIGINT)                          # killed by the signal at 50 ms and more)
+    code, _out, err = stop(rec, timeout=30)
+    assert code == 0, err[-2000:]
+    assert (tmp_path / 'rec' / 'metadata.yaml').is_file(), err[-2000:]
+    assert bag_info(tmp_path / 'rec').topics is not None

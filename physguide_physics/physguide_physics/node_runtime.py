@@ -142,6 +142,15 @@ def read_busy(path) -> tuple[bool, int]:
         return False, 0
 
 
+def _ignore_stop_signals() -> None:
+    """SIGINT and SIGTERM ignored from now on (main thread only; elsewhere nothing changes)."""
+    import signal
+    import threading
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+
+
 def run_node(node_cls, args=None, label: str | None = None, **node_kwargs) -> int:
     """Spin one node until Ctrl-C / SIGTERM, or until it sets ``node.finished``.
 
@@ -169,6 +178,9 @@ def run_node(node_cls, args=None, label: str | None = None, **node_kwargs) -> in
                     executor.spin_once(timeout_sec=0.1)
                     report.update()
             finally:
+                # a second Ctrl-C (a terminal signals the whole process group, and ros2 launch its
+                # children again) must not cut the teardown short: a recorder finishes its bag here
+                _ignore_stop_signals()
                 code = int(getattr(node, 'exit_code', 0) or 0)
                 executor.remove_node(node)
                 node.destroy_node()
