@@ -55,6 +55,19 @@ def test_video_command_on_a_generated_video(tmp_path):
     assert (n, w, h) == (40, 640, 480)                              # every frame drawn, at the video's size
 
 
+def test_video_command_following_the_largest_person(tmp_path):
+    """follow=largest: the detector looks for everybody, chooses, then follows that person's box."""
+    video = person_video(tmp_path / 'person.avi', frames=20)
+    out = tmp_path / 'out'
+    res = physguide('video', str(video), '-o', str(out), '--no-progress', '-p', 'keypoint_detector.follow=largest',
+                    timeout=400)
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    detector, est = _check_outputs(out, 20)
+    assert detector['ok'] >= 15 and detector['person_switched'] == 0, detector
+    kp = [m for _, m in decode_messages(out / 'outputs', ['/keypoints']) if len(m.x) == 17]
+    assert kp and all(80 < float(max(m.x)) and float(min(m.x)) >= 0 for m in kp)     # whole-image pixels
+
+
 def test_video_command_refuses_bad_inputs(tmp_path):
     res = physguide('video', str(tmp_path / 'missing.mp4'), '-o', str(tmp_path / 'o'), timeout=60)
     assert res.returncode == 1 and 'no such video file' in res.stdout

@@ -232,6 +232,61 @@ def detect_in_region(detector: Detector, rgb: np.ndarray, region) -> np.ndarray 
     return kp
 
 
+#: whom to follow when several people are in view (the ``follow`` parameter of the node)
+FOLLOW = ('detector', 'largest', 'centre')
+
+
+def person_box(keypoints: np.ndarray, min_confidence: float = 0.3) -> np.ndarray | None:
+    """x0 y0 x1 y1 (pixels) around the keypoints seen with at least ``min_confidence``."""
+    seen = keypoints[np.nan_to_num(keypoints[:, 2]) >= min_confidence, :2]
+    if len(seen) < 3:
+        return None
+    return np.array([*seen.min(axis=0), *seen.max(axis=0)], dtype=np.float64)
+
+
+def grow_box(box: np.ndarray, margin: float, width: int, height: int) -> tuple[int, int, int, int]:
+    """``box`` grown by ``margin`` of its size on every side, made square-ish (at least as wide as
+    half its height), clipped to the image."""
+    x0, y0, x1, y1 = box
+    w, h = max(x1 - x0, 0.5 * (y1 - y0), 1.0), max(y1 - y0, 1.0)
+    cx = 0.5 * (x0 + x1)
+    x0, x1 = cx - 0.5 * w, cx + 0.5 * w
+    return (int(max(0, x0 - margin * w)), int(max(0, y0 - margin * h)),
+            int(min(width, x1 + margin * w)), int(min(height, y1 + margin * h)))
+
+
+def find_people(detector: Detector, rgb: np.ndarray, max_people: int = 3) -> list[np.ndarray]:
+    """Up to ``max_people`` people in an image, for a single-person ``detector`` (best in static
+    mode): detect one, paint over its box (grown by 30 %), detect again."""
+    work = np.array(rgb, copy=True)
+    fill = np.median(rgb.reshape(-1, 3), axis=0).astype(np.uint8)
+    found = []
+    for _ in range(max_people):
+        kp = detector.detect(work)
+        box = person_box(kp) if kp is not None else None
+        if box is None:
+            break
+        found.append(kp)
+        x0, y0, x1, y1 = grow_box(box, 0.3, rgb.shape[1], rgb.shape[0])
+        work[y0:y1, x0:x1] = fill
+    return found
+
+
+def choose_person(people: list[np.ndarray], follow: str, width: int, height: int) -> np.ndarray | None:
+    """The person to follow: ``largest`` (the tallest box) or ``centre`` (the box centre nearest the
+    image centre)."""
+    boxes = [(kp, person_box(kp)) for kp in people]
+    boxes = [(kp, b) for kp, b in boxes if b is not None]
+    if not boxes:
+        return None
+    if follow == 'largest':
+        return max(boxes, key=lambda kb: kb[1][3] - kb[1][1])[0]
+    if follow == 'centre':
+        c = np.array([width / 2.0, height / 2.0])
+        return min(boxes, key=lambda kb: np.linalg.norm((kb[1][:2] + kb[1][2:]) / 2 - c))[0]
+    raise DetectorError(f'follow {follow!r}: one of {", ".join(FOLLOW)}')
+
+
 #: detector implementations by name (the ``detector`` parameter of the node)
 DETECTORS = {'mediapipe_pose': (MediaPipePoseDetector, MediaPipeConfig)}
 

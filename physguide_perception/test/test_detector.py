@@ -180,3 +180,25 @@ def test_a_region_chooses_whom_to_look_at(static_detector):
     assert crop_box(100, 50, [0.25, 0.5, 0.75, 1.0]) == (25, 25, 75, 50)
     with pytest.raises(DetectorError, match='fractions'):
         crop_box(100, 50, [0.5, 0.0, 0.4, 1.0])
+
+
+def test_whom_to_follow_among_several_people(static_detector):
+    """Two people (the astronaut, and the astronaut at 60 % near the centre): both are found, and
+    the policy picks the tallest or the one nearest the centre."""
+    import cv2
+    from physguide_perception.detector import choose_person, find_people, grow_box, person_box
+    static_detector, _ = static_detector
+    astro = data.astronaut()
+    img = np.full((600, 1400, 3), 60, np.uint8)
+    img[44:556, 850:1362] = astro                                       # large, on the right
+    img[250:550, 550:850] = cv2.resize(astro, (300, 300))               # small, at the centre
+    people = find_people(static_detector, img, max_people=3)
+    assert len(people) == 2
+    centres = sorted(float(np.mean(person_box(kp)[[0, 2]])) for kp in people)
+    assert centres[0] < 850 < centres[1]                                # one each
+    largest = person_box(choose_person(people, 'largest', 1400, 600))
+    centre = person_box(choose_person(people, 'centre', 1400, 600))
+    assert largest[0] > 850 and centre[2] < 850
+    assert grow_box(np.array([100.0, 100.0, 140.0, 300.0]), 0.5, 1400, 600) == (20, 0, 220, 400)
+    with pytest.raises(DetectorError, match='follow'):
+        choose_person(people, 'nearest', 1400, 600)

@@ -49,7 +49,8 @@ from physguide_msgs.msg import Keypoints2D, Keypoints3D, TrackingStatus
 
 from ..conversions import (coco17_to_keypoints_msg, empty_keypoints_msg, image_msg_to_rgb, stamp_to_ns,
                            world_to_keypoints3d_msg)
-from ..detector import DETECTORS, DetectorError, ImageError, crop_box, detect_in_region, make_detector
+from ..detector import (DETECTORS, FOLLOW, DetectorError, ImageError, choose_person, crop_box, detect_in_region,
+                        find_people, grow_box, make_detector, person_box)
 
 _UNIT = [FloatingPointRange(from_value=0.0, to_value=1.0)]
 
@@ -90,6 +91,14 @@ class KeypointDetectorNode(CheckedParameters, Node):
             description='the part of the image to look for the person in (x0 y0 x1 y1, fractions of the image): '
                         'whom to follow when several people are in view; keypoints stay in the whole image\'s pixels',
             read_only=True))
+        d('follow', 'detector', ParameterDescriptor(
+            description='whom to follow when several people are in view: detector (the detector\'s own '
+                        'choice), largest (the tallest), centre (nearest the image centre); largest and centre '
+                        'look for up to max_people when the person is found again, then follow that one',
+            read_only=True))
+        d('max_people', 3, ParameterDescriptor(description='people looked for when choosing whom to follow',
+                                               integer_range=[IntegerRange(from_value=1, to_value=10)],
+                                               read_only=True))
         d('switch_distance', 1.0, ParameterDescriptor(
             description='a detection whose box centre lies this many box heights from the last one, or whose box '
                         'is less than half or more than twice as tall, is another person: person_id goes up by one '
@@ -120,6 +129,13 @@ class KeypointDetectorNode(CheckedParameters, Node):
                        if p('publish_world').value else None)
         self.region = list(p('region').value)
         crop_box(16, 16, self.region)           # a bad region: DetectorError, the node fails to start
+        self.follow = str(p('follow').value)
+        if self.follow not in FOLLOW:
+            raise DetectorError(f'follow {self.follow!r}: one of {", ".join(FOLLOW)}')
+        self.max_people = int(p('max_people').value)
+        self._roi: tuple[int, int, int, int] | None = None      # where the followed person is (pixels)
+        self._finder = (make_detector(str(p('detector').value), **dict(settings, static_image_mode=True))
+                        if self.follow != 'detector' else None)
         self.detector = make_detector(str(p('detector').value), **settings)   # DetectorError: node fails to start
         self.create_subscription(Image, 'image', self._on_image, image_qos)
         self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info,
@@ -173,7 +189,7 @@ class KeypointDetectorNode(CheckedParameters, Node):
         keypoints = None
         try:
             rgb = image_msg_to_rgb(msg)
-            keypoints = detect_in_region(self.detector, rgb, self.region)
+            keypoints = self._detect(rgb)
             reason, text = ('ok', '') if keypoints is not None else ('no_person', 'no person in this image')
         except ImageError as err:
             reason, text = err.reason, str(err)
@@ -207,6 +223,36 @@ class KeypointDetectorNode(CheckedParameters, Node):
         status.message = text if keypoints is None or switched else \
             f'{int(np.sum(keypoints[:, 2] >= 0.5))} of 17 keypoints at confidence >= 0.5'
         self._status.publish(status)
+
+    def _detect(self, rgb: np.ndarray):
+        """The followed person's keypoints (whole-image pixels) or None."""
+        if self._finder is None:
+            return detect_in_region(self.detector, rgb, self.region)
+        h, w = rgb.shape[:2]
+        box = crop_box(w, h, self.region) or (0, 0, w, h)
+        if self._roi is None:                   # (re)acquire: look for everybody, choose one
+            x0, y0, x1, y1 = box
+            people = find_people(self._finder, np.ascontiguousarray(rgb[y0:y1, x0:x1]), self.max_people)
+            chosen = choose_person(people, self.follow, x1 - x0, y1 - y0)
+            if chosen is None:
+                return None
+            chosen = chosen.copy()
+            chosen[:, 0] += x0
+            chosen[:, 1] += y0
+            self._roi = grow_box(person_box(chosen), 0.5, w, h)
+            self.detector.reset()
+            if len(people) > 1:
+                self.get_logger().info(f'{len(people)} people in view: following the {self.follow} one')
+        x0, y0, x1, y1 = self._roi
+        kp = detect_in_region(self.detector, rgb, [x0 / w, y0 / h, x1 / w, y1 / h])
+        person = person_box(kp) if kp is not None else None
+        if person is None:
+            self._roi = None                    # lost: choose again in the next image
+            return None
+        self._roi = grow_box(person, 0.5, w, h)
+        lo = (max(self._roi[0], box[0]), max(self._roi[1], box[1]), min(self._roi[2], box[2]), min(self._roi[3], box[3]))
+        self._roi = lo if lo[2] > lo[0] and lo[3] > lo[1] else None
+        return kp
 
     def _follow(self, keypoints: np.ndarray) -> str:
         """'' for the same person as the last detection; else why it is another (person_id goes up)."""
@@ -253,9 +299,10 @@ class KeypointDetectorNode(CheckedParameters, Node):
             self._status.publish(status)
 
     def destroy_node(self):
-        detector = getattr(self, 'detector', None)      # absent when the model failed to load
-        if detector is not None:
-            detector.close()
+        for name in ('detector', '_finder'):            # absent when the model failed to load
+            detector = getattr(self, name, None)
+            if detector is not None:
+                detector.close()
         return super().destroy_node()
 
 
