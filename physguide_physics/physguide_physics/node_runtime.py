@@ -175,7 +175,12 @@ def run_node(node_cls, args=None, label: str | None = None, **node_kwargs) -> in
             report = BusyReport(node)
             try:
                 while rclpy.ok() and not (finished is not None and finished.is_set()):
-                    executor.spin_once(timeout_sec=0.1)
+                    try:
+                        executor.spin_once(timeout_sec=0.1)
+                    except Exception:  # noqa: BLE001
+                        if rclpy.ok():
+                            raise
+                        break          # a signal shut the context down between ok() and the wait
                     report.update()
             finally:
                 # a second Ctrl-C (a terminal signals the whole process group, and ros2 launch its
