@@ -111,6 +111,18 @@ def select_frames(keypoints: np.ndarray, min_confidence: float = MIN_CONFIDENCE)
     return np.flatnonzero(finite & (conf >= min_confidence).all(axis=1))
 
 
+def _observations(keypoints: np.ndarray, fx: float, fy: float, cx: float, cy: float):
+    """What the fit uses: the usable frames' indices, the rays through their mid-ankles, the mid-hip
+    and mid-shoulder pixels (N, 2, 2) and the body's image size (px, N)."""
+    kp = np.asarray(keypoints, dtype=np.float64).reshape(-1, 17, 3)
+    use = select_frames(kp)
+    kp = kp[use]
+    mid = lambda pair: kp[:, list(pair), :2].mean(axis=1)  # noqa: E731
+    ankle, hip, shoulder = mid(_ANKLES), mid(_HIPS), mid(_SHOULDERS)
+    scale = np.maximum(np.linalg.norm(shoulder - ankle, axis=1), 1.0)
+    return use, _rays(ankle, fx, fy, cx, cy), np.stack([hip, shoulder], axis=1), scale
+
+
 def estimate_camera_from_feet(keypoints: np.ndarray, fx: float, fy: float, cx: float, cy: float,
                               heights: BodyHeights, min_frames: int = 10,
                               max_residual: float = 0.15, prior_height: float | None = 1.5,
@@ -128,17 +140,10 @@ def estimate_camera_from_feet(keypoints: np.ndarray, fx: float, fy: float, cx: f
     the six keypoints or the median residual exceeds ``max_residual`` (a fraction of the person's
     image height)."""
     from scipy.optimize import least_squares
-    kp = np.asarray(keypoints, dtype=np.float64).reshape(-1, 17, 3)
-    use = select_frames(kp)
+    use, rays_a, obs, scale = _observations(keypoints, fx, fy, cx, cy)
     if len(use) < min_frames:
         return CameraEstimate(float('nan'), float('nan'), float('nan'), int(len(use)), float('nan'), False,
                               f'{len(use)} frames show the ankles, hips and shoulders (need {min_frames})')
-    kp = kp[use]
-    mid = lambda pair: kp[:, list(pair), :2].mean(axis=1)  # noqa: E731
-    ankle, hip, shoulder = mid(_ANKLES), mid(_HIPS), mid(_SHOULDERS)
-    scale = np.maximum(np.linalg.norm(shoulder - ankle, axis=1), 1.0)   # the body's image size (px)
-    obs = np.stack([hip, shoulder], axis=1)
-    rays_a = _rays(ankle, fx, fy, cx, cy)
     intr = (fx, fy, cx, cy)
     prior = None if prior_height is None else (prior_height, prior_sigma, prior_roll_sigma, len(use))
     lo = [HEIGHT_RANGE[0], PITCH_RANGE[0], ROLL_RANGE[0]]
@@ -166,16 +171,10 @@ def estimate_height_from_feet(keypoints: np.ndarray, fx: float, fy: float, cx: f
     """The camera height above the surface a person stands on, the pitch and roll known (a person
     who stepped onto or off a raised surface: the support moved, the camera did not turn)."""
     from scipy.optimize import least_squares
-    kp = np.asarray(keypoints, dtype=np.float64).reshape(-1, 17, 3)
-    use = select_frames(kp)
+    use, rays, obs, scale = _observations(keypoints, fx, fy, cx, cy)
     if len(use) < min_frames:
         return CameraEstimate(float('nan'), pitch_deg, roll_deg, int(len(use)), float('nan'), False,
                               f'{len(use)} frames show the ankles, hips and shoulders (need {min_frames})')
-    kp = kp[use]
-    mid = lambda pair: kp[:, list(pair), :2].mean(axis=1)  # noqa: E731
-    ankle, hip, shoulder = mid(_ANKLES), mid(_HIPS), mid(_SHOULDERS)
-    scale = np.maximum(np.linalg.norm(shoulder - ankle, axis=1), 1.0)
-    obs, rays = np.stack([hip, shoulder], axis=1), _rays(ankle, fx, fy, cx, cy)
     fun = lambda p: _residuals([p[0], pitch_deg, roll_deg], rays, obs, scale, heights, (fx, fy, cx, cy))  # noqa: E731
     best = min((least_squares(fun, [h0], bounds=([HEIGHT_RANGE[0]], [HEIGHT_RANGE[1]]), loss='soft_l1',
                               f_scale=0.02) for h0 in (0.8, 2.0, 4.0)), key=lambda r: r.cost)

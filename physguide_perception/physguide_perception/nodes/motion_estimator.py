@@ -474,16 +474,21 @@ class MotionEstimatorNode(CheckedParameters, Node):
         if stamp(self._waiting[-1][1]) - stamp(self._waiting[0][1]) >= self.feet_span:
             self._camera_from_feet()
 
-    def _camera_from_feet(self) -> None:
-        info = self._camera_info
+    def _feet_input(self, verdicts) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 17, 3) undistorted keypoints of the usable frames among ``verdicts``, and K (3x3)."""
         kps = []
-        for _, msg, verdict in self._waiting:
+        for verdict in verdicts:
             if verdict.ok:
                 kp = np.array(verdict.keypoints, dtype=np.float64)
                 kp[:, 0], kp[:, 1] = self._undistort(kp[:, 0], kp[:, 1])
                 kps.append(kp)
-        k = np.asarray(info['k'], dtype=np.float64).reshape(3, 3)
-        est = estimate_camera_from_feet(np.array(kps).reshape(-1, 17, 3), k[0, 0], k[1, 1], k[0, 2], k[1, 2],
+        return (np.array(kps).reshape(-1, 17, 3),
+                np.asarray(self._camera_info['k'], dtype=np.float64).reshape(3, 3))
+
+    def _camera_from_feet(self) -> None:
+        info = self._camera_info
+        kps, k = self._feet_input(verdict for _, _, verdict in self._waiting)
+        est = estimate_camera_from_feet(kps, k[0, 0], k[1, 1], k[0, 2], k[1, 2],
                                         BodyHeights.of_humanoid(self.humanoid),
                                         prior_height=self.camera_prior_height)
         self._feet_pending = False
@@ -513,15 +518,9 @@ class MotionEstimatorNode(CheckedParameters, Node):
         from ..camera_estimate import estimate_height_from_feet
         held, self._floor_frames = self._floor_frames, []
         self._floor_pending = False
-        kps = []
-        for msg, verdict in held:
-            if verdict.ok:
-                kp = np.array(verdict.keypoints, dtype=np.float64)
-                kp[:, 0], kp[:, 1] = self._undistort(kp[:, 0], kp[:, 1])
-                kps.append(kp)
-        k = np.asarray(self._camera_info['k'], dtype=np.float64).reshape(3, 3)
+        kps, k = self._feet_input(verdict for _, verdict in held)
         old = self._feet_estimate
-        est = estimate_height_from_feet(np.array(kps).reshape(-1, 17, 3), k[0, 0], k[1, 1], k[0, 2], k[1, 2],
+        est = estimate_height_from_feet(kps, k[0, 0], k[1, 1], k[0, 2], k[1, 2],
                                         BodyHeights.of_humanoid(self.humanoid), old.pitch_deg, old.roll_deg)
         if est.ok:
             self.get_logger().info(f'support surface under the new person: {self.position[2] - est.height:+.2f} m '
