@@ -19,7 +19,7 @@ from typing import Callable
 
 import yaml
 
-from physguide_physics.node_runtime import BUSY_FILE_ENV, ParameterError, create_node, read_busy
+from physguide_physics.node_runtime import BUSY_FILE_ENV, STACK_DUMP_SIGNAL, ParameterError, create_node, read_busy
 
 from .graph import GraphConfig
 from .registry import load_class, lookup
@@ -215,7 +215,12 @@ def run_processes(graph: GraphConfig, popen: Callable = subprocess.Popen) -> int
         return code
 
 
-def _stop_children(procs: dict, code: int, timeout: float = 10.0) -> int:
+#: Seconds a node has to stop after SIGINT before it is terminated (and the run fails). Nodes
+#: stop in well under a second; the margin is for a machine under heavy load.
+STOP_TIMEOUT_S = 20.0
+
+
+def _stop_children(procs: dict, code: int, timeout: float = STOP_TIMEOUT_S) -> int:
     for proc in procs.values():
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
@@ -224,7 +229,12 @@ def _stop_children(procs: dict, code: int, timeout: float = 10.0) -> int:
         try:
             proc.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            _log(f'node {name!r} did not stop within {timeout:.0f} s; terminating it')
+            _log(f'node {name!r} did not stop within {timeout:.0f} s; its Python stacks follow; terminating it')
+            try:
+                proc.send_signal(getattr(signal, STACK_DUMP_SIGNAL))
+                proc.wait(timeout=1.0)
+            except subprocess.TimeoutExpired:
+                pass
             proc.terminate()
             try:
                 proc.wait(timeout=3.0)

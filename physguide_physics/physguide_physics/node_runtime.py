@@ -142,6 +142,22 @@ def read_busy(path) -> tuple[bool, int]:
         return False, 0
 
 
+#: Signal on which a node prints every thread's Python stack to stderr (a runner sends it to a node
+#: that does not stop in time, so that the log says where it was).
+STACK_DUMP_SIGNAL = 'SIGUSR1'
+
+
+def _stack_dump_on_request() -> None:
+    import faulthandler
+    import signal
+    import threading
+    if threading.current_thread() is threading.main_thread():
+        try:
+            faulthandler.register(getattr(signal, STACK_DUMP_SIGNAL), all_threads=True)
+        except (AttributeError, RuntimeError, ValueError):
+            pass
+
+
 def _ignore_stop_signals() -> None:
     """SIGINT and SIGTERM ignored from now on (main thread only; elsewhere nothing changes)."""
     import signal
@@ -160,6 +176,7 @@ def run_node(node_cls, args=None, label: str | None = None, **node_kwargs) -> in
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
+    _stack_dump_on_request()
     code = 0
     try:
         with rclpy.init(args=args):
