@@ -45,10 +45,20 @@ METRICS = ('mpjpe', 'pa_mpjpe', 'root_error', 'e_s', 'sigma_s', 'accel_error', '
            'floating', 'stance_ankle')
 
 
+#: The 12 COCO-17 body keypoints (shoulders, elbows, wrists, hips, knees, ankles) of the posture
+#: columns that every row shares with the detector's own 3D.
+BODY12 = list(range(5, 17))
+HIPS = [11, 12]
+#: Name of the row that scores the detector's 3D keypoints themselves (no estimator).
+DETECTOR_3D = 'detector 3D (its own keypoints, no estimator)'
+
+
 @dataclass(frozen=True)
 class Row:
     name: str
     config: EstimatorConfig
+    three_d: bool = False      #: the estimator also gets the detector's 3D keypoints
+    detector: bool = False     #: no estimator: the detector's 3D keypoints are the row's output
 
 
 def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) -> list[Row]:
@@ -64,8 +74,12 @@ def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) ->
     rows += [Row(f'physics-guided s={min(best_s, T)} T={T}', cfg(True, T, min(best_s, T))) for T in (3, 7, 10)]
     rows.append(Row(f'physics-guided s={best_s} T=5, no smoothing',
                     replace(cfg(True, 5, best_s), smooth=0.0, smooth_root=0.0)))
-    rows.append(Row('encoder mean (not a sample) + tracking (post-processing)',
-                    replace(base, physics=True, sampler=SamplerConfig(0, 0, sample=False))))
+    rows.append(Row(DETECTOR_3D, base, detector=True))
+    rows.append(Row(f'physics-guided s={best_s} T=5, with the detector\'s 3D', cfg(True, 5, best_s), three_d=True))
+    rows.append(Row('encoder sample, with the detector\'s 3D', cfg(False, 0, 0), three_d=True))
+    mean_tracked = replace(base, physics=True, sampler=SamplerConfig(0, 0, sample=False))
+    rows.append(Row('encoder mean + tracking (post), with the detector\'s 3D', mean_tracked, three_d=True))
+    rows.append(Row('encoder mean (not a sample) + tracking (post-processing)', mean_tracked))
     return rows
 
 
@@ -73,7 +87,7 @@ def _clip_job(args):
     """Worker: every row on one clip; returns per-row metric inputs."""
     clip_path, body_json, rows, seed, models_dir, cameras, fps = args
     from physguide_physics.dataset import load_clip
-    from physguide_physics.synth import DetectorErrorModel, camera_sampler, observe
+    from physguide_physics.synth import DetectorErrorModel, Landmark3DErrorModel, camera_sampler, observe, observe_3d
     from physguide_physics.tracker import Tracker, TrackerConfig
 
     from .motion import Kinematics
@@ -95,6 +109,7 @@ def _clip_job(args):
         gt_q = np.array([interpolate_qpos(gt_q[a], gt_q[b], float(w)) for a, b, w in zip(lo, hi, t - lo)])
         contacts = contacts[np.minimum(np.round(t).astype(int), len(contacts) - 1)]
     gt_joints, gt_coco, _ = kin(gt_q, lowest=True)
+
     rng = np.random.default_rng(seed)
     height = float(json.loads(Path(body_json).read_text())['height'])
     sampler = camera_sampler(cameras)
@@ -102,17 +117,29 @@ def _clip_job(args):
     kw = {'kind': kind} if hasattr(sampler, 'sample_kind') else {}
     camera = sampler.sample(rng, gt_q[0, :3], person_height=height, **kw)
     obs = observe(gt_coco, camera, rng, DetectorErrorModel())
+    # the detector's 3D keypoints, from a generator of their own (the 2D detections and cameras stay
+    # those of the same seed without them)
+    landmarks = observe_3d(gt_coco, camera, np.random.default_rng([seed, 3]), Landmark3DErrorModel(), fps=fps)
+    # the detector's 3D goes as far as its 2D: none in frames without a detection
+    landmarks[np.isnan(obs.keypoints[..., 2]).all(axis=1) | obs.dropped] = np.nan
     tracker = Tracker(hum, TrackerConfig())
     out = {}
     for row in rows:
+        if row.detector:
+            have = np.isfinite(landmarks[:, 0, 0])
+            out[row.name] = {'joints': None, 'coco': landmarks[..., :3], 'have': have, 'wall': 0.0,
+                             'success': np.zeros(len(have), bool)}
+            continue
+        lm = landmarks if row.three_d else None
         est = SlidingWindowEstimator(models, hum, camera, row.config, LocalTracker(tracker), seed=seed)
         est.reset()
         if fps != rate:                       # input at the camera's rate, resampled to the networks'
             from .resample import ResampledEstimator
             est = ResampledEstimator(est, rate=rate)
-            push = lambda f: est.push(int(round(f * 1e9 / fps)), obs.keypoints[f], f)  # noqa: E731
+            push = lambda f: est.push(int(round(f * 1e9 / fps)), obs.keypoints[f], f,  # noqa: E731
+                                      None if lm is None else lm[f])
         else:
-            push = lambda f: est.push(f, obs.keypoints[f])  # noqa: E731
+            push = lambda f: est.push(f, obs.keypoints[f], None if lm is None else lm[f])  # noqa: E731
         t0 = time.perf_counter()
         frames = []
         for f in range(len(gt_q)):
@@ -123,10 +150,11 @@ def _clip_job(args):
         assert [fr.stamp for fr in frames] == list(range(len(gt_q))), 'every input frame yields one output'
         have = np.array([fr.qpos is not None for fr in frames])
         q = np.array([fr.qpos if fr.qpos is not None else gt_q[i] for i, fr in enumerate(frames)])
-        joints, _, lowest = kin(q, lowest=True)
-        out[row.name] = {'joints': joints, 'lowest': lowest, 'have': have,
+        joints, coco, lowest = kin(q, lowest=True)
+        out[row.name] = {'joints': joints, 'coco': coco, 'lowest': lowest, 'have': have,
                          'success': np.array([fr.success for fr in frames]), 'wall': wall}
-    return {'clip': Path(clip_path).stem, 'gt_joints': gt_joints, 'contacts': contacts, 'rows': out, 'fps': fps,
+    return {'clip': Path(clip_path).stem, 'gt_joints': gt_joints, 'gt_coco': gt_coco, 'contacts': contacts,
+            'rows': out, 'fps': fps,
             'camera': {'kind': kind, 'width': camera.width, 'height': camera.height,
                        'fov_deg': float(np.degrees(2 * np.arctan(camera.width / (2 * camera.fx)))),
                        'camera_height_m': float(camera.position[2])}}
@@ -204,7 +232,7 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
                         disable=not progress):
             results.append(res)
     results.sort(key=lambda r: r['clip'])
-    table = [dict(_aggregate(results, row), row=row.name, physics=row.config.physics,
+    table = [dict(_aggregate(results, row), row=row.name, physics=row.config.physics and not row.detector,
                   steps=row.config.sampler.steps, guided=row.config.sampler.guided,
                   gradient=row.config.sampler.gradient) for row in rows]
     by_activity = {}
@@ -230,13 +258,30 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
     return report
 
 
+def body12_metrics(coco: np.ndarray, gt_coco: np.ndarray, have: np.ndarray) -> dict:
+    """Posture errors (mm) on the 12 body keypoints (:data:`BODY12`) of the frames in ``have``,
+    the same for every row and for the detector's own 3D: ``pa12`` (similarity-aligned) and
+    ``mpjpe12`` (hip centre on hip centre, then rotated onto the truth)."""
+    have = np.asarray(have, bool)
+    if not have.any():
+        return {'pa12': float('nan'), 'mpjpe12': float('nan')}
+    p, g = np.asarray(coco)[have], np.asarray(gt_coco)[have]
+    return {'pa12': metrics.pa_mpjpe(p[:, BODY12], g[:, BODY12]),
+            'mpjpe12': metrics.root_rotation_aligned_mpjpe(p[:, BODY12], g[:, BODY12], p[:, HIPS].mean(axis=1),
+                                                           g[:, HIPS].mean(axis=1))}
+
+
 def _aggregate(results: list, row: Row) -> dict:
     """One row's metrics over ``results`` (clips), weighted by their frames with a pose."""
     per, weights, wall, total = [], [], 0.0, 0
     for r in results:
         o = r['rows'][row.name]
-        per.append(clip_metrics(o['joints'], r['gt_joints'], o['lowest'], r['contacts'],
-                                o['success'] if row.config.physics else None, o['have']))
+        if o['joints'] is None:
+            m = {k: float('nan') for k in METRICS + ('success',)}
+        else:
+            m = clip_metrics(o['joints'], r['gt_joints'], o['lowest'], r['contacts'],
+                             o['success'] if row.config.physics else None, o['have'])
+        per.append(m | body12_metrics(o['coco'], r['gt_coco'], o['have']))
         weights.append(int(o['have'].sum()))
         wall += o['wall']
         total += len(o['have'])
@@ -247,7 +292,7 @@ def _aggregate(results: list, row: Row) -> dict:
         ok = np.isfinite(vals) & (w > 0)
         agg[k] = float(np.average(vals[ok], weights=w[ok])) if ok.any() else float('nan')
     agg.update({'frames': total, 'frames_with_pose': int(w.sum()), 'frames_without_pose': total - int(w.sum()),
-                'fps': float(total / max(wall, 1e-9))})
+                'fps': float(total / wall) if wall > 0 else float('nan')})
     return agg
 
 
@@ -262,18 +307,19 @@ def format_activities(report: dict, key: str = 'activities', label: str = 'activ
         cells = []
         for r in report['rows']:
             m = part['rows'][r['row']]
-            cell = f'{m["pa_mpjpe"]:.1f}'
+            cell = f'{m["pa_mpjpe"]:.1f}' if np.isfinite(m['pa_mpjpe']) else f'{m["pa12"]:.1f}*'
             if r['physics'] and np.isfinite(m['success']):
                 cell += f' {100 * m["success"]:5.1f}%'
             cells.append(f'{cell:>16}')
         lines.append(f'{group[:24]:<24}{part["clips"]:>6}{first["frames_with_pose"]:>8}' + ''.join(cells))
     lines += [f'({i + 1}) {n}' for i, n in enumerate(names)]
-    lines.append(f'PA-MPJPE in mm (and success for rows with physics), per {label} of the clips')
+    lines.append(f'PA-MPJPE in mm (and success for rows with physics), per {label} of the clips; '
+                 '*: on the 12 body keypoints (PA-12), for the detector\'s own 3D')
     return '\n'.join(lines)
 
 
 def format_table(report: dict) -> str:
-    cols = [('MPJPE', 'mpjpe'), ('PA-MPJPE', 'pa_mpjpe'), ('root', 'root_error'), ('e_s', 'e_s'),
+    cols = [('MPJPE', 'mpjpe'), ('PA-MPJPE', 'pa_mpjpe'), ('PA-12', 'pa12'), ('MPJPE-12', 'mpjpe12'), ('root', 'root_error'), ('e_s', 'e_s'),
             ('sig_s', 'sigma_s'), ('accel', 'accel_error'), ('skate', 'foot_skating'),
             ('pen', 'penetration'), ('float', 'floating'), ('stance', 'stance_ankle'), ('success', 'success'),
             ('fps', 'fps')]
@@ -291,7 +337,9 @@ def format_table(report: dict) -> str:
     r0 = report['rows'][0]
     lines.append(f'{len(report["clips"])} clips, {r0["frames"]} frames ({r0["frames_without_pose"]} without a pose in '
                  f'the first row: out of view, left out of every metric); lengths in mm '
-                 f'(e_s, skating: mm/frame; accel: mm/frame^2); MPJPE pelvis-aligned; stance: ankle height '
+                 f'(e_s, skating: mm/frame; accel: mm/frame^2); MPJPE pelvis-aligned; PA-12 and MPJPE-12: the 12 '
+                 f'body keypoints, similarity-aligned and hip centre + rotation aligned (the only columns of '
+                 f'the detector-3D row); stance: ankle height '
                  f'error during the ground truth\'s stance; fps per process; cameras: {report.get("cameras", "users")}, '
                  f'input at {report.get("fps", 30.0):g} fps')
     return '\n'.join(lines)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .features import FEATURE_DIM
+from .features import FEATURE_DIM, LANDMARK_DIM
 from .guidance import CONDITION_DIM
 from .motion import MOTION_DIM
 from .training import load_denoiser, load_encoder
@@ -33,6 +33,7 @@ def fixed_inputs(frames: int = 16, seed: int = 0) -> dict:
     """Deterministic inputs for the parity check."""
     rng = np.random.default_rng(seed)
     return {'features': rng.normal(0, 1, (1, frames, FEATURE_DIM)).astype(np.float32),
+            'landmarks': rng.normal(0, 1, (1, frames, LANDMARK_DIM)).astype(np.float32),
             'x_t': rng.normal(0, 1, (1, frames, MOTION_DIM)).astype(np.float32),
             't': np.array([500.0], dtype=np.float32),
             'condition': rng.normal(0, 1, (1, frames, CONDITION_DIM)).astype(np.float32)}
@@ -47,9 +48,13 @@ def export(models_dir: str | Path, out_dir: str | Path) -> dict:
     x = fixed_inputs()
     with warnings.catch_warnings():
         warnings.simplefilter('ignore')
-        torch.onnx.export(encoder, (torch.from_numpy(x['features']),), str(out / 'encoder.onnx'),
-                          input_names=['features'], output_names=['mean', 'log_std'],
-                          dynamic_axes={'features': {1: 'frames'}, 'mean': {1: 'frames'},
+        three_d = bool(encoder.config.landmark_dim)
+        inputs = ((torch.from_numpy(x['features']), torch.from_numpy(x['landmarks'][..., :encoder.config.landmark_dim]))
+                  if three_d else (torch.from_numpy(x['features']),))
+        names = ['features', 'landmarks'] if three_d else ['features']
+        torch.onnx.export(encoder, inputs, str(out / 'encoder.onnx'),
+                          input_names=names, output_names=['mean', 'log_std'],
+                          dynamic_axes={**{n: {1: 'frames'} for n in names}, 'mean': {1: 'frames'},
                                         'log_std': {1: 'frames'}},
                           opset_version=OPSET, dynamo=False)
         torch.onnx.export(denoiser, (torch.from_numpy(x['x_t']), torch.from_numpy(x['t']),
@@ -85,9 +90,10 @@ def parity(models_dir: str | Path, onnx_dir: str | Path, frames: int = 16) -> di
     rt = MotionModels(onnx_dir)
     x = fixed_inputs(frames)
     with torch.no_grad():
-        mean, log_std = encoder(torch.from_numpy(x['features']))
+        lm = torch.from_numpy(x['landmarks'][..., :encoder.config.landmark_dim]) if encoder.config.landmark_dim else None
+        mean, log_std = encoder(torch.from_numpy(x['features']), lm)
         x0 = denoiser(torch.from_numpy(x['x_t']), torch.from_numpy(x['t']), torch.from_numpy(x['condition']))
-    o_mean, o_log_std = rt.encode_raw(x['features'])
+    o_mean, o_log_std = rt.encode_raw(x['features'], lm.numpy() if lm is not None else None)
     o_x0 = rt.denoise_raw(x['x_t'], x['t'], x['condition'])
     return {'encoder_mean': float(np.abs(mean.numpy() - o_mean).max()),
             'encoder_log_std': float(np.abs(log_std.numpy() - o_log_std).max()),

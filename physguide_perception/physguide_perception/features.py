@@ -74,3 +74,33 @@ def observation_features(keypoints: np.ndarray, camera: Camera, body_scale: floa
         feats[f, VALID] = 1.0
     norm = np.concatenate([np.where(ok[..., None], uv, 0.0), w[..., None]], axis=-1)
     return feats, norm
+
+
+# --- the detector's own 3D (optional input of the encoder) -------------------------------------
+#: Per-frame size of :func:`landmark_features`: 17 x (x, y, z), 17 confidences, a valid flag.
+LANDMARK_DIM = 69
+#: Index of the flag that says the frame has 3D keypoints.
+LANDMARK_VALID = 68
+
+
+def landmark_features(landmarks: np.ndarray | None, frames: int | None = None,
+                      min_keypoints: int = MIN_KEYPOINTS) -> np.ndarray:
+    """A detector's 3D keypoints (F, 17, 4): x, y, z in metres in the camera's axes with the origin
+    midway between the hips, and confidence (physguide_msgs/Keypoints3D; NaN where there are none)
+    -> (F, :data:`LANDMARK_DIM`) features: the coordinates (0 where missing), the confidences and
+    a flag (1 when the frame has at least ``min_keypoints`` finite points). ``None``: ``frames``
+    frames without 3D (all zeros), which is how the encoder runs on 2D alone."""
+    if landmarks is None:
+        if frames is None:
+            raise ValueError('landmark_features(None) needs the number of frames')
+        return np.zeros((frames, LANDMARK_DIM))
+    lm = np.asarray(landmarks, dtype=np.float64)
+    if lm.ndim != 3 or lm.shape[1:] != (17, 4):
+        raise ValueError(f'3D keypoints must be (F, 17, 4), got {lm.shape}')
+    ok = np.isfinite(lm).all(axis=-1)
+    ok &= (ok.sum(axis=-1) >= min_keypoints)[:, None]
+    out = np.zeros((len(lm), LANDMARK_DIM))
+    out[:, :51] = np.where(ok[..., None], lm[..., :3], 0.0).reshape(len(lm), 51)
+    out[:, 51:68] = np.where(ok, np.clip(np.nan_to_num(lm[..., 3]), 0.0, 1.0), 0.0)
+    out[:, LANDMARK_VALID] = ok.any(axis=1)
+    return out

@@ -1,7 +1,8 @@
 """The two networks (torch; training and export only, inference runs the ONNX files).
 
 * :class:`Encoder` (the paper's VAE encoder, Sec. 3.2): a bidirectional GRU over a window of
-  observation features (:mod:`.features`) that outputs, per frame, the mean and log standard
+  observation features (:mod:`.features`), and optionally of the detector's own 3D keypoints
+  (:func:`.features.landmark_features`; zeros when there are none), that outputs, per frame, the mean and log standard
   deviation of a Gaussian over the normalized motion x (:mod:`.motion`). The body-scale
   channel of the mean is averaged over the window (one body per window).
 * :class:`Denoiser` F(x_t, t, c_t) (Sec. 3.3): predicts x_0 from a (tracked) noisy motion,
@@ -22,7 +23,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from .features import FEATURE_DIM
+from .features import FEATURE_DIM, LANDMARK_DIM
 from .guidance import GRAD_DIM
 from .motion import MOTION_DIM, SCALE
 
@@ -33,6 +34,7 @@ class EncoderConfig:
 
     feature_dim: int = FEATURE_DIM   #: per-frame input size
     motion_dim: int = MOTION_DIM     #: size of x
+    landmark_dim: int = LANDMARK_DIM  #: per-frame size of the optional 3D-keypoint input (0: none)
     embed: int = 128                 #: input projection width
     hidden: int = 128                #: GRU hidden size per direction
     layers: int = 2                  #: GRU layers
@@ -60,13 +62,18 @@ class Encoder(nn.Module):
     def __init__(self, config: EncoderConfig = EncoderConfig()):
         super().__init__()
         self.config = config
-        self.inp = nn.Sequential(nn.Linear(config.feature_dim, config.embed), nn.ReLU())
+        self.inp = nn.Sequential(nn.Linear(config.feature_dim + config.landmark_dim, config.embed), nn.ReLU())
         self.gru = nn.GRU(config.embed, config.hidden, num_layers=config.layers, batch_first=True,
                           bidirectional=True)
         self.out = nn.Linear(2 * config.hidden, 2 * config.motion_dim)
 
-    def forward(self, features: torch.Tensor):
-        """features (B, H, F) -> mean (B, H, D), log_std (B, H, D) over normalized x."""
+    def forward(self, features: torch.Tensor, landmarks: torch.Tensor | None = None):
+        """features (B, H, F) [, landmarks (B, H, L): :func:`.features.landmark_features`; none:
+        zeros, 2D alone] -> mean (B, H, D), log_std (B, H, D) over normalized x."""
+        if self.config.landmark_dim:
+            if landmarks is None:
+                landmarks = features.new_zeros(features.shape[:-1] + (self.config.landmark_dim,))
+            features = torch.cat([features, landmarks], dim=-1)
         h, _ = self.gru(self.inp(features))
         mean, log_std = self.out(h).chunk(2, dim=-1)
         scale = mean[..., SCALE:SCALE + 1].mean(dim=1, keepdim=True).expand_as(mean[..., SCALE:SCALE + 1])
@@ -117,3 +124,18 @@ class Denoiser(nn.Module):
         for block in self.blocks:
             h = block(h)
         return x_t + self.out(h.transpose(1, 2))
+
+
+def widen_encoder_input(state: dict, old: EncoderConfig, new: EncoderConfig) -> dict:
+    """A state dict of an encoder with ``old``'s input made to fit ``new`` (more 3D-keypoint
+    inputs): the new input columns start at zero, so the widened encoder computes exactly what the
+    old one did until training teaches it to use them."""
+    if (old.feature_dim, old.embed) != (new.feature_dim, new.embed) or old.landmark_dim > new.landmark_dim:
+        raise ValueError(f'cannot widen an encoder input of {old.feature_dim}+{old.landmark_dim} to '
+                         f'{new.feature_dim}+{new.landmark_dim}')
+    out = dict(state)
+    w = state['inp.0.weight']
+    grown = w.new_zeros((w.shape[0], new.feature_dim + new.landmark_dim))
+    grown[:, :w.shape[1]] = w
+    out['inp.0.weight'] = grown
+    return out

@@ -58,10 +58,13 @@ def _has_detection(kp: np.ndarray) -> bool:
 
 
 def _interp_keypoints(a: np.ndarray, b: np.ndarray, w: float) -> np.ndarray:
+    """Rows of (17, 7): 2D keypoints and confidence, then the detector's 3D and its confidence
+    (NaN where either input has none)."""
     out = (1.0 - w) * a + w * b
     out[:, 2] = np.fmin(a[:, 2], b[:, 2])
+    out[:, 6] = np.minimum(a[:, 6], b[:, 6])
     bad = ~(np.isfinite(a[:, :2]).all(axis=1) & np.isfinite(b[:, :2]).all(axis=1))
-    out[bad] = np.nan
+    out[bad, :3] = np.nan
     return out
 
 
@@ -115,10 +118,13 @@ class ResampledEstimator:
     def kinematics(self, qpos):
         return self.estimator.kinematics(qpos)
 
-    def push(self, stamp_ns: int, keypoints: np.ndarray, stamp=None) -> list[InputResult]:
+    def push(self, stamp_ns: int, keypoints: np.ndarray, stamp=None,
+             landmarks: np.ndarray | None = None) -> list[InputResult]:
         """One input frame ((17, 3) pixels and confidence; NaN: no detection) at ``stamp_ns``
-        (increasing); ``stamp`` is returned with its result (default ``stamp_ns``)."""
-        kp = np.asarray(keypoints, dtype=np.float64).reshape(17, 3)
+        (increasing), optionally with the detector's 3D keypoints ((17, 4), interpolated like the
+        keypoints); ``stamp`` is returned with its result (default ``stamp_ns``)."""
+        lm = np.full((17, 4), np.nan) if landmarks is None else np.asarray(landmarks, np.float64).reshape(17, 4)
+        kp = np.concatenate([np.asarray(keypoints, dtype=np.float64).reshape(17, 3), lm], axis=1)
         self._inputs.append((int(stamp_ns), kp, stamp_ns if stamp is None else stamp))
         self._waiting.append((int(stamp_ns), stamp_ns if stamp is None else stamp))
         if self._next_grid is None:
@@ -170,13 +176,14 @@ class ResampledEstimator:
         near = a if g - a[0] <= b[0] - g else b
         if abs(near[0] - g) <= self.period // 2:
             return near[1].copy()
-        return np.full((17, 3), np.nan)
+        return np.full((17, 7), np.nan)
 
     def _push_grid(self, g: int) -> list[FinalFrame]:
         kp = self._keypoints_at(g)
         stamp = self.make_stamp(g)
         self._grid.add(g)
-        finals = self.estimator.push(stamp, kp)
+        lm = kp[:, 3:] if np.isfinite(kp[:, 3]).any() else None
+        finals = self.estimator.push(stamp, kp[:, :3], lm)
         # inputs older than the one just before g are not needed for later grid points
         keep = max(0, max(i for i, (ns, _, _) in enumerate(self._inputs) if ns <= g))
         del self._inputs[:keep]

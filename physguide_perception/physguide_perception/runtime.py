@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .diffusion import SchedulerConfig
-from .features import FEATURE_DIM
+from .features import FEATURE_DIM, landmark_features
 from .guidance import CONDITION_DIM
 from .motion import MOTION_DIM
 
@@ -61,6 +61,10 @@ class MotionModels:
         if self.mean.shape != (MOTION_DIM,):
             raise ModelError(f'{meta_path}: normalization has {self.mean.shape} values, expected {MOTION_DIM}')
         self.scheduler_config = SchedulerConfig(**meta['scheduler'])
+        #: per-frame size of the encoder's 3D-keypoint input (0: the encoder takes 2D alone)
+        self.landmark_dim = int(meta['encoder'].get('landmark_dim', 0))
+        if self.landmark_dim and 'landmarks' not in {i.name for i in self.encoder.get_inputs()}:
+            raise ModelError(f'{folder / "encoder.onnx"}: model.json declares a 3D-keypoint input, the network has none')
 
     # -- normalized space ---------------------------------------------------------------------
     def normalize(self, x: np.ndarray) -> np.ndarray:
@@ -70,9 +74,14 @@ class MotionModels:
         return np.asarray(xn) * self.std + self.mean
 
     # -- networks -----------------------------------------------------------------------------
-    def encode_raw(self, features: np.ndarray):
-        """(1, H, 56) float32 -> mean, log_std (1, H, D)."""
-        return self.encoder.run(None, {'features': np.ascontiguousarray(features, np.float32)})
+    def encode_raw(self, features: np.ndarray, landmarks: np.ndarray | None = None):
+        """(1, H, 56) float32 [, (1, H, 69) 3D-keypoint features; none: zeros] -> mean, log_std (1, H, D)."""
+        feeds = {'features': np.ascontiguousarray(features, np.float32)}
+        if self.landmark_dim:
+            if landmarks is None:
+                landmarks = np.zeros(features.shape[:-1] + (self.landmark_dim,), np.float32)
+            feeds['landmarks'] = np.ascontiguousarray(landmarks, np.float32)
+        return self.encoder.run(None, feeds)
 
     def denoise_raw(self, x_t: np.ndarray, t: np.ndarray, condition: np.ndarray) -> np.ndarray:
         """(B, H, D), (B,), (B, H, C) float32 -> x0 (B, H, D)."""
@@ -80,12 +89,14 @@ class MotionModels:
                                         't': np.ascontiguousarray(t, np.float32),
                                         'condition': np.ascontiguousarray(condition, np.float32)})[0]
 
-    def encode(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(H, 56) features -> mean and standard deviation (H, D) over normalized x."""
+    def encode(self, features: np.ndarray, landmarks: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(H, 56) features [, the detector's 3D keypoints (H, 17, 4), NaN where none] -> mean and
+        standard deviation (H, D) over normalized x. An encoder without a 3D input ignores them."""
         f = np.asarray(features)
         if f.ndim != 2 or f.shape[1] != FEATURE_DIM:
             raise ValueError(f'features must be (H, {FEATURE_DIM}), got {f.shape}')
-        mean, log_std = self.encode_raw(f[None])
+        lm = landmark_features(landmarks, len(f))[None] if self.landmark_dim and landmarks is not None else None
+        mean, log_std = self.encode_raw(f[None], lm)
         return mean[0].astype(np.float64), np.exp(log_std[0].astype(np.float64))
 
     def denoise(self, x_t: np.ndarray, t: int, condition: np.ndarray) -> np.ndarray:

@@ -79,10 +79,12 @@ class LocalTracker:
 
 @dataclass
 class WindowInput:
-    """One window of observations: features (H, 56), normalized keypoints (H, 17, 3)."""
+    """One window of observations: features (H, 56), normalized keypoints (H, 17, 3) and,
+    when the detector gives them, its 3D keypoints (H, 17, 4; NaN in frames without)."""
 
     features: np.ndarray
     keypoints: np.ndarray
+    landmarks: np.ndarray | None = None
 
 
 def _gaussian_weights(n: int, sigma: float) -> np.ndarray:
@@ -122,7 +124,7 @@ def guided_sample(models: MotionModels, window: WindowInput, camera: Camera, cod
     """
     if cfg.guided > cfg.steps:
         raise ValueError(f'guided steps ({cfg.guided}) cannot exceed steps ({cfg.steps})')
-    mu, sigma = models.encode(window.features)
+    mu, sigma = models.encode(window.features, window.landmarks)
     x = mu + sigma * rng.standard_normal(mu.shape) if cfg.sample else mu
     if cfg.steps == 0:
         return models.denormalize(x)
@@ -213,6 +215,7 @@ class SlidingWindowEstimator:
     def _reset_buffers(self) -> None:
         self._stamps: list = []
         self._keypoints: list = []
+        self._landmarks: list = []          # the detector's 3D keypoints per frame (17, 4), NaN: none
         self._committed_qpos: list = []     # outputs of committed frames still in the window
         self._committed_kin: list = []      # their kinematic poses
         self._n_committed = 0               # frames of the buffer that are final
@@ -239,9 +242,13 @@ class SlidingWindowEstimator:
         """Frames pushed and not yet final."""
         return len(self._stamps) - self._n_committed
 
-    def push(self, stamp, keypoints: np.ndarray) -> list[FinalFrame]:
-        """Add a frame ((17, 3) pixels and confidence; NaN or all-zero confidence: no detection)."""
+    def push(self, stamp, keypoints: np.ndarray, landmarks: np.ndarray | None = None) -> list[FinalFrame]:
+        """Add a frame ((17, 3) pixels and confidence; NaN or all-zero confidence: no detection)
+        and optionally the detector's 3D keypoints of it ((17, 4): x, y, z in metres in the camera's
+        axes, hip-centred, and confidence; physguide_msgs/Keypoints3D)."""
         kp = np.asarray(keypoints, dtype=np.float64).reshape(17, 3)
+        lm = (np.full((17, 4), np.nan) if landmarks is None
+              else np.asarray(landmarks, dtype=np.float64).reshape(17, 4))
         feats, _ = observation_features(kp[None], self.camera, self.body_scale,
                                         min_keypoints=self.cfg.min_keypoints)
         usable = bool(feats[0, VALID] > 0)
@@ -266,6 +273,7 @@ class SlidingWindowEstimator:
             self._gap = 0
         self._stamps.append(stamp)
         self._keypoints.append(kp)
+        self._landmarks.append(lm)
         c = self.cfg
         # the first estimate of a track need not wait for a full window: shorter windows are
         # estimated as they are (the networks run on any length)
@@ -286,6 +294,8 @@ class SlidingWindowEstimator:
         n = len(self._stamps)
         start = max(0, n - c.window)
         kp = np.stack(self._keypoints[start:])
+        lm = np.stack(self._landmarks[start:])
+        lm = lm if np.isfinite(lm[:, 0, 0]).any() else None
         feats, kp_norm = observation_features(kp, self.camera, self.body_scale, min_keypoints=c.min_keypoints)
         first_open = self._n_committed - start          # window index of the first pending frame
         history = np.array(self._committed_qpos[len(self._committed_qpos) - first_open:]) if first_open else None
@@ -305,7 +315,7 @@ class SlidingWindowEstimator:
                 return TrackOutcome(np.concatenate([history, res.qpos]),
                                     np.concatenate([np.ones(first_open, bool), res.success]))
             return res
-        xd = guided_sample(self.models, WindowInput(feats, kp_norm), self.camera, self.codec, self.kinematics,
+        xd = guided_sample(self.models, WindowInput(feats, kp_norm, lm), self.camera, self.codec, self.kinematics,
                            c.sampler, self.rng, track if c.physics else None)
         kin = joined(self.codec.decode(xd, self.camera))[first_open:]
         frames = []
@@ -332,7 +342,7 @@ class SlidingWindowEstimator:
         if len(self._stamps) > keep:
             drop = len(self._stamps) - keep
             drop = min(drop, self._n_committed)
-            del self._stamps[:drop], self._keypoints[:drop]
+            del self._stamps[:drop], self._keypoints[:drop], self._landmarks[:drop]
             self._n_committed -= drop
         self._committed_qpos = self._committed_qpos[-keep:]
         self._committed_kin = self._committed_kin[-keep:]

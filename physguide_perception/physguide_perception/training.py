@@ -53,13 +53,13 @@ import numpy as np
 import torch
 
 from physguide_physics.humanoid import BodyDims, build_humanoid
-from physguide_physics.synth import DetectorErrorModel, UserCameraSampler, observe
+from physguide_physics.synth import DetectorErrorModel, Landmark3DErrorModel, UserCameraSampler, observe, observe_3d
 from physguide_physics.tracker import Tracker, TrackerConfig
 
 from .diffusion import MotionScheduler, SchedulerConfig
-from .features import FEATURE_DIM, observation_features
+from .features import FEATURE_DIM, landmark_features, observation_features
 from .guidance import CONDITION_DIM, GRAD_DIM, GRADIENT, PRIOR, condition, reprojection_gradient
-from .models import Denoiser, DenoiserConfig, Encoder, EncoderConfig
+from .models import Denoiser, DenoiserConfig, Encoder, EncoderConfig, widen_encoder_input
 from .motion import LOCAL_ROT, REFERENCE_HEIGHT, ROOT_ROT, SCALE, Kinematics, MotionCodec, body_tree
 
 
@@ -92,6 +92,10 @@ class EncoderTrainConfig:
     max_clips: int = 0               #: use at most this many training clips (0: all; smoke runs)
     camera: UserCameraSampler = field(default_factory=UserCameraSampler)
     detector: DetectorErrorModel = field(default_factory=DetectorErrorModel)
+    landmarks: Landmark3DErrorModel = field(default_factory=Landmark3DErrorModel)
+    landmark_rate: float = 0.5       #: share of windows that come with the detector's 3D keypoints
+    init: str = ''                   #: start from this encoder checkpoint (its normalization too;
+                                     #: an input without 3D keypoints is widened, see widen_encoder_input)
 
 
 @dataclass(frozen=True)
@@ -122,6 +126,8 @@ class DenoiserTrainConfig:
     workers: int = 2                 #: processes tracking the cache
     camera: UserCameraSampler = field(default_factory=UserCameraSampler)
     detector: DetectorErrorModel = field(default_factory=DetectorErrorModel)
+    landmarks: Landmark3DErrorModel = field(default_factory=Landmark3DErrorModel)
+    landmark_rate: float = 0.5       #: share of windows whose encoder input has the detector's 3D keypoints
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     scheduler: SchedulerConfig = field(default_factory=SchedulerConfig)
 
@@ -178,9 +184,11 @@ class WindowData:
         return sum(len(c['qpos']) for c in self.clips)
 
     def draw(self, rng: np.random.Generator, cameras: UserCameraSampler, detector: DetectorErrorModel,
-             windows=None) -> dict:
-        """Observations of ``windows`` (default all): arrays stacked over windows."""
-        out = {k: [] for k in ('features', 'keypoints', 'x', 'joints', 'qpos', 'height', 'offsets', 'camera',
+             windows=None, landmarks: Landmark3DErrorModel | None = None, landmark_rate: float = 0.0) -> dict:
+        """Observations of ``windows`` (default all): arrays stacked over windows. A share
+        ``landmark_rate`` of the windows also gets the detector's 3D keypoints (``landmarks``, the
+        features of :func:`.features.landmark_features`; zeros in the others)."""
+        out = {k: [] for k in ('features', 'landmarks', 'keypoints', 'x', 'joints', 'qpos', 'height', 'offsets', 'camera',
                                'window', 'body')}
         for i, s in (self.windows if windows is None else windows):
             c = self.clips[i]
@@ -188,7 +196,10 @@ class WindowData:
             cam = cameras.sample(rng, c['qpos'][s, :3], person_height=c['height'])
             obs = observe(c['coco'][sl], cam, rng, detector)
             feats, kp = observation_features(obs.keypoints, cam, c['height'] / REFERENCE_HEIGHT)
+            lm = (observe_3d(c['coco'][sl], cam, rng, landmarks)
+                  if landmarks is not None and rng.random() < landmark_rate else None)
             out['features'].append(feats)
+            out['landmarks'].append(landmark_features(lm, len(feats)))
             out['keypoints'].append(kp)
             out['x'].append(self.codec.encode(c['qpos'][sl], cam, scale=c['height'] / REFERENCE_HEIGHT))
             out['joints'].append(cam.to_camera(c['joints'][sl]))
@@ -294,6 +305,7 @@ def _tensors(d: dict, mean: np.ndarray, std: np.ndarray, idx=None) -> dict:
     sel = (lambda a: a) if idx is None else (lambda a: a[idx])
     f = torch.float32
     return {'features': torch.tensor(sel(d['features']), dtype=f),
+            'landmarks': torch.tensor(sel(d['landmarks']), dtype=f),
             'x': torch.tensor((sel(d['x']) - mean) / std, dtype=f),
             'joints': torch.tensor(sel(d['joints']), dtype=f),
             'keypoints': torch.tensor(sel(d['keypoints']), dtype=f),
@@ -341,18 +353,24 @@ def train_encoder(data_dir: str | Path, out_dir: str | Path, cfg: EncoderTrainCo
         val_windows = _spread(val.windows, cfg.val_windows)
     except TrainingError:          # a data set without validation subjects: every 10th training window
         val, val_windows = train, train.windows[::10]
-    first = train.draw(rng, cfg.camera, cfg.detector, _epoch_windows(train, cfg.windows_per_epoch, rng))
-    mean, std = normalization(first['x'])
-    fk = TorchKinematics(mean, std)
-    val_t = _tensors(val.draw(np.random.default_rng(12345), cfg.camera, cfg.detector, val_windows), mean, std)
+    lm = (cfg.landmarks, cfg.landmark_rate) if model_cfg.landmark_dim else (None, 0.0)
+    first = train.draw(rng, cfg.camera, cfg.detector, _epoch_windows(train, cfg.windows_per_epoch, rng), *lm)
     model = Encoder(model_cfg)
+    if cfg.init:
+        start, start_summary = load_encoder(cfg.init)
+        model.load_state_dict(widen_encoder_input(start.state_dict(), start.config, model_cfg))
+        mean, std = np.asarray(start_summary['mean']), np.asarray(start_summary['std'])
+    else:
+        mean, std = normalization(first['x'])
+    fk = TorchKinematics(mean, std)
+    val_t = _tensors(val.draw(np.random.default_rng(12345), cfg.camera, cfg.detector, val_windows, *lm), mean, std)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
     log, best = [], (math.inf, None)
     bar = tqdm(range(cfg.epochs), desc='train encoder', unit='epoch', disable=not progress)
     for epoch in bar:
         drawn = first if epoch == 0 else train.draw(rng, cfg.camera, cfg.detector,
-                                                    _epoch_windows(train, cfg.windows_per_epoch, rng))
+                                                    _epoch_windows(train, cfg.windows_per_epoch, rng), *lm)
         data = _tensors(drawn, mean, std)
         n = len(data['x'])
         perm = torch.randperm(n)
@@ -394,7 +412,7 @@ def train_encoder(data_dir: str | Path, out_dir: str | Path, cfg: EncoderTrainCo
 
 def encoder_losses(model: Encoder, batch: dict, fk: TorchKinematics, cfg: EncoderTrainConfig,
                    sample: bool = True) -> dict:
-    mean, log_std = model(batch['features'])
+    mean, log_std = model(batch['features'], batch['landmarks'])
     std = log_std.exp()
     x = mean + std * torch.randn_like(std) if sample else mean
     l_motion = ((x - batch['x']) ** 2).mean()
@@ -414,7 +432,8 @@ def load_encoder(path: str | Path) -> tuple[Encoder, dict]:
     if not path.is_file():
         raise TrainingError(f'{path} not found: run `physguide train encoder` first')
     ckpt = torch.load(path, map_location='cpu', weights_only=True)
-    model = Encoder(EncoderConfig(**ckpt['config']))
+    config = {'landmark_dim': 0} | dict(ckpt['config'])      # encoders from before the 3D input had none
+    model = Encoder(EncoderConfig(**config))
     model.load_state_dict(ckpt['state_dict'])
     model.eval()
     return model, json.loads(path.with_suffix('.json').read_text())
@@ -451,10 +470,16 @@ def encode_windows(encoder: Encoder, summary: dict, drawn: dict) -> dict:
     normalized x."""
     mean, std = np.asarray(summary['mean']), np.asarray(summary['std'])
     with torch.no_grad():
-        mu, log_std = encoder(torch.tensor(drawn['features'], dtype=torch.float32))
+        mu, log_std = encoder(torch.tensor(drawn['features'], dtype=torch.float32),
+                              torch.tensor(drawn['landmarks'], dtype=torch.float32))
     out = _tensors(drawn, mean, std)
     out['mu'], out['sigma'] = mu, log_std.exp()
     return out
+
+
+def _landmark_draw(encoder: Encoder, cfg: DenoiserTrainConfig) -> tuple:
+    """The 3D-keypoint arguments of :meth:`WindowData.draw` for an encoder (none when it takes none)."""
+    return (cfg.landmarks, cfg.landmark_rate) if encoder.config.landmark_dim else (None, 0.0)
 
 
 def _plain(batch: dict) -> dict:
@@ -525,7 +550,7 @@ def rollout_cache(model: Denoiser, encoder: Encoder, summary: dict, data: Window
     from tqdm import tqdm
     mean, std = np.asarray(summary['mean']), np.asarray(summary['std'])
     picks = rng.choice(len(data.windows), size=min(cfg.cache_windows, len(data.windows)), replace=False)
-    drawn = data.draw(rng, cfg.camera, cfg.detector, [data.windows[i] for i in picks])
+    drawn = data.draw(rng, cfg.camera, cfg.detector, [data.windows[i] for i in picks], *_landmark_draw(encoder, cfg))
     enc = encode_windows(encoder, summary, drawn)
     n = len(picks)
     sched, ts = _inference_timesteps(cfg)
@@ -596,7 +621,8 @@ def train_denoiser(data_dir: str | Path, out_dir: str | Path, cfg: DenoiserTrain
         train_data = _subset(data, [data.windows[i] for i in order[n_val:]])
     n_val = len(val_windows)
     val_plain = _plain(encode_windows(encoder, enc_summary,
-                                      val_data.draw(np.random.default_rng(999), cfg.camera, cfg.detector, val_windows)))
+                                      val_data.draw(np.random.default_rng(999), cfg.camera, cfg.detector, val_windows,
+                                                    *_landmark_draw(encoder, cfg))))
     mean, std = np.asarray(enc_summary['mean']), np.asarray(enc_summary['std'])
     fk = TorchKinematics(mean, std)
     sched = MotionScheduler(cfg.scheduler)
@@ -623,7 +649,8 @@ def train_denoiser(data_dir: str | Path, out_dir: str | Path, cfg: DenoiserTrain
             best = (math.inf, None)
         k = min(cfg.plain_windows, len(train_data.windows))
         fresh = [train_data.windows[i] for i in rng.choice(len(train_data.windows), size=k, replace=False)]
-        parts = [_plain(encode_windows(encoder, enc_summary, data.draw(rng, cfg.camera, cfg.detector, fresh)))]
+        parts = [_plain(encode_windows(encoder, enc_summary, data.draw(rng, cfg.camera, cfg.detector, fresh,
+                                                                        *_landmark_draw(encoder, cfg))))]
         if cache is not None:
             parts.append(chain_samples(model, parts[0], cfg, gen))
             parts.append(_take(cache, torch.randperm(len(cache['x']), generator=gen)[:k]))

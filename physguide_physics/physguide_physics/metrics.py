@@ -119,3 +119,18 @@ def success_rate(success: np.ndarray) -> float:
     """Share of frames tracked successfully (0 to 1)."""
     s = np.asarray(success, bool)
     return float(s.mean()) if s.size else 0.0
+
+
+def root_rotation_aligned_mpjpe(pred: np.ndarray, gt: np.ndarray, root_pred: np.ndarray,
+                                root_gt: np.ndarray) -> float:
+    """MPJPE (mm) of (F, J, 3) points after moving each frame's root (``root_*`` (F, 3)) to the
+    origin and rotating the prediction about it onto the truth (Kabsch, no scale): the error of
+    a posture whose place and heading are not asked for, as for a detector's hip-centred 3D."""
+    p = np.asarray(pred, float) - np.asarray(root_pred, float)[:, None]
+    g = np.asarray(gt, float) - np.asarray(root_gt, float)[:, None]
+    out = np.empty_like(p)
+    for f in range(len(p)):
+        u, _, vt = np.linalg.svd(p[f].T @ g[f])
+        d = np.sign(np.linalg.det(u @ vt))
+        out[f] = p[f] @ (u @ np.diag([1.0, 1.0, d]) @ vt)
+    return mpjpe(out, g)

@@ -234,3 +234,102 @@ def observe(sites: np.ndarray, camera: Camera, rng: np.random.Generator,
         out[f, :, 2] = conf
     out[dropped] = np.nan
     return Observations(out, dropped, uv, camera)
+
+
+# --- the detector's own 3D ---------------------------------------------------------------------
+#: Per-keypoint multiplier of the 3D errors: the face and torso are found best, the hands and
+#: feet worst (the per-joint spread of single-image 3D pose errors; COCO-17 order).
+LANDMARK_GAIN = np.array([0.8, 0.8, 0.8, 0.8, 0.8, 1.0, 1.0, 1.4, 1.4, 1.9, 1.9, 0.7, 0.7, 1.3, 1.3, 1.7, 1.7])
+#: Limbs (COCO-17 indices, root first) whose depth a single view can get mirrored.
+LANDMARK_LIMBS = ((5, 7, 9), (6, 8, 10), (11, 13, 15), (12, 14, 16))
+
+
+@dataclass(frozen=True)
+class Landmark3DErrorModel:
+    """Errors of a detector's metric, hip-centred 3D keypoints in the camera's axes (MediaPipe
+    Pose's world landmarks and the like; see :func:`observe_3d`).
+
+    What such a detector gets wrong, and how it is modelled (every process is per frame and
+    correlated over ``correlation_s`` seconds, so a window sees mostly a bias, a clip a slowly
+    wandering one; standard deviations in metres, times :data:`LANDMARK_GAIN` per keypoint):
+
+    * the body's size: it assumes an average body, so the points are scaled by a log-normal
+      factor of spread ``scale_sd``;
+    * the body's orientation: a rotation about a random axis of ``rotation_deg`` degrees;
+    * per-keypoint bias, larger along the optical axis (``depth``) than across the image
+      (``lateral``): depth is what one image tells least;
+    * frame-to-frame jitter (``jitter_lateral``, ``jitter_depth``);
+    * mirrored limbs: with probability ``flip_rate`` per window-length stretch a limb's depth
+      about its root is mirrored (the monocular forward / backward ambiguity);
+    * frames without 3D (``drop_rate``) and a visibility-like confidence U(0.5, 1).
+
+    The defaults put the points at a PA-MPJPE of about 100 to 120 mm on the validation clips, the
+    range MediaPipe's world landmarks scored against multi-view triangulation on real video
+    (101 and 121 mm over two views of one calibrated recording)."""
+
+    scale_sd: float = 0.08
+    rotation_deg: float = 8.0
+    lateral: float = 0.03
+    depth: float = 0.08
+    jitter_lateral: float = 0.008
+    jitter_depth: float = 0.02
+    flip_rate: float = 0.05
+    drop_rate: float = 0.05
+    correlation_s: float = 1.0
+
+
+def _correlated(rng: np.random.Generator, n: int, shape: tuple, rho: float) -> np.ndarray:
+    """(n, *shape) unit-variance AR(1) noise with lag-one correlation ``rho``."""
+    out = np.empty((n,) + shape)
+    out[0] = rng.normal(size=shape)
+    k = np.sqrt(max(1.0 - rho * rho, 0.0))
+    for f in range(1, n):
+        out[f] = rho * out[f - 1] + k * rng.normal(size=shape)
+    return out
+
+
+def _rotvec_matrix(v: np.ndarray) -> np.ndarray:
+    """(..., 3) rotation vectors -> (..., 3, 3) matrices (Rodrigues)."""
+    th = np.linalg.norm(v, axis=-1, keepdims=True)
+    k = v / np.maximum(th, 1e-12)
+    K = np.zeros(v.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -k[..., 2], k[..., 1], -k[..., 0]
+    K = K - np.swapaxes(K, -1, -2)
+    th = th[..., None]
+    return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * (K @ K)
+
+
+def observe_3d(sites: np.ndarray, camera: Camera, rng: np.random.Generator,
+               model: Landmark3DErrorModel = Landmark3DErrorModel(), fps: float = 30.0) -> np.ndarray:
+    """A detector's 3D keypoints of (F, 17, 3) COCO-17 world positions seen by ``camera``:
+    (F, 17, 4) x, y, z (metres, camera axes, origin midway between the hips) and confidence;
+    frames without 3D are NaN. See :class:`Landmark3DErrorModel`."""
+    sites = np.asarray(sites, dtype=np.float64)
+    n = len(sites)
+    cam = camera.to_camera(sites.reshape(-1, 3)).reshape(n, 17, 3)
+    rel = cam - 0.5 * (cam[:, 11] + cam[:, 12])[:, None]
+    rho = float(np.exp(-1.0 / max(model.correlation_s * fps, 1e-6)))
+    gain = LANDMARK_GAIN[None, :, None]
+    sd = np.array([model.lateral, model.lateral, model.depth])
+    jit = np.array([model.jitter_lateral, model.jitter_lateral, model.jitter_depth])
+    out = rel.copy()
+    # mirrored limbs: the limb's depth about its root, for stretches of about a window
+    for limb in LANDMARK_LIMBS:
+        flipped = np.zeros(n, bool)
+        f = 0
+        while f < n:
+            if rng.random() < model.flip_rate:
+                flipped[f:f + 16] = True
+            f += 16
+        if flipped.any():
+            root = out[flipped, limb[0], 2][:, None]
+            out[np.ix_(flipped, limb[1:], [2])] = (2 * root - out[flipped][:, limb[1:], 2])[..., None]
+    out = out + _correlated(rng, n, (17, 3), rho) * sd * gain + rng.normal(size=(n, 17, 3)) * jit * gain
+    rot = _rotvec_matrix(_correlated(rng, n, (3,), rho) * np.radians(model.rotation_deg) / np.sqrt(3))
+    out = np.einsum('fij,fkj->fki', rot, out)
+    out *= np.exp(_correlated(rng, n, (), rho) * model.scale_sd)[:, None, None]
+    out -= 0.5 * (out[:, 11] + out[:, 12])[:, None]
+    conf = rng.uniform(0.5, 1.0, (n, 17, 1))
+    res = np.concatenate([out, conf], axis=-1)
+    res[rng.random(n) < model.drop_rate] = np.nan
+    return res

@@ -117,3 +117,33 @@ def test_error_rates_follow_their_parameters():
                       DetectorErrorModel(noise=0.0, outlier_rate=0, swap_rate=1.0, occluder_rate=0, drop_rate=0))
     moved = np.linalg.norm(swapped.keypoints[..., :2] - swapped.truth_2d, axis=-1) > 1.0
     assert moved.sum(axis=1).min() >= 2          # every frame swapped one pair
+
+
+def test_detector_3d_keypoints_are_hip_centred_in_camera_axes_and_err_like_a_detector():
+    from physguide_physics import metrics
+    from physguide_physics.synth import Landmark3DErrorModel, observe_3d
+    cam = CameraSampler().sample(np.random.default_rng(3), np.array([0, 0, 1.0]), heading=0.0)
+    pts = _person(600)
+    truth = cam.to_camera(pts)
+    truth -= 0.5 * (truth[:, 11] + truth[:, 12])[:, None]
+    exact = observe_3d(pts, cam, np.random.default_rng(0),
+                       Landmark3DErrorModel(scale_sd=0, rotation_deg=0, lateral=0, depth=0, jitter_lateral=0,
+                                            jitter_depth=0, flip_rate=0, drop_rate=0))
+    np.testing.assert_allclose(exact[..., :3], truth, atol=1e-9)       # camera axes, origin between the hips
+    a = observe_3d(pts, cam, np.random.default_rng(5))
+    b = observe_3d(pts, cam, np.random.default_rng(5))
+    np.testing.assert_array_equal(np.nan_to_num(a), np.nan_to_num(b))  # seeded
+    dropped = np.isnan(a).all(axis=(1, 2))
+    assert 0 < dropped.sum() < 0.12 * len(pts)
+    ok = ~dropped
+    assert np.all((a[ok, :, 3] >= 0.5) & (a[ok, :, 3] <= 1.0))
+    np.testing.assert_allclose(0.5 * (a[ok, 11, :3] + a[ok, 12, :3]), 0.0, atol=1e-9)
+    # about as wrong as a single-image 3D detector on real video (PA-MPJPE 100 to 120 mm there)
+    pa = metrics.pa_mpjpe(a[ok][:, 5:, :3], truth[ok][:, 5:])
+    assert 50.0 < pa < 160.0, pa
+    # depth is what one image tells least
+    err = np.abs(a[ok, :, :3] - truth[ok])
+    assert err[..., 2].mean() > 1.5 * err[..., :2].mean()
+    # the error is a slowly wandering bias, not white noise: neighbouring frames err alike
+    e = (a[ok, :, :3] - truth[ok])[:, 9, 2]
+    assert np.corrcoef(e[1:], e[:-1])[0, 1] > 0.7

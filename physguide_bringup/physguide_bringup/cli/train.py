@@ -42,7 +42,8 @@ def cmd_train_encoder(args) -> int:
     from physguide_physics.synth import camera_sampler
     cfg = EncoderTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips,
                              window_stride=args.window_stride, windows_per_epoch=args.windows_per_epoch,
-                             val_windows=args.val_windows, camera=camera_sampler(args.cameras))
+                             val_windows=args.val_windows, camera=camera_sampler(args.cameras),
+                             landmark_rate=args.landmark_rate, init=args.init or '', lr=args.lr)
     try:
         s = train_encoder(args.data, args.out, cfg, progress=not args.no_progress)
     except TrainingError as err:
@@ -66,7 +67,7 @@ def cmd_train_denoiser(args) -> int:
     from physguide_physics.synth import camera_sampler
     cfg = DenoiserTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips,
                               cache_windows=args.cache_windows, workers=args.workers, val_windows=args.val_windows,
-                              camera=camera_sampler(args.cameras))
+                              camera=camera_sampler(args.cameras), landmark_rate=args.landmark_rate)
     try:
         s = train_denoiser(args.data, args.out, cfg, progress=not args.no_progress)
     except TrainingError as err:
@@ -127,10 +128,17 @@ def add_arguments(sub) -> None:
                        help='synthetic cameras: users\' cameras of every kind (portrait and landscape, 480p to 4K, '
                        '20 to 90 degrees, tripod, hand-held, elevated, low), one kind, or classic (640x480, '
                        '45 to 75 degrees, 0.5 to 2 m high)')
+        t.add_argument('--landmark-rate', type=float, default=0.5,
+                       help='share of windows whose encoder input has the detector\'s 3D keypoints (synthetic, '
+                       'synth.Landmark3DErrorModel; the rest are 2D alone; default 0.5)')
         t.add_argument('--val-windows', type=int, default=n_val,
                        help=f'validation windows, spread over the validation subjects (default {n_val}; 0: all)')
     te.add_argument('--windows-per-epoch', type=int, default=2048,
                     help='training windows drawn each epoch (default 2048; 0: all of them)')
+    te.add_argument('--init', default=None,
+                    help='start from this encoder checkpoint and its normalization (an encoder without the 3D-keypoint '
+                    'input gets it, starting at zero weight: it begins as the old encoder)')
+    te.add_argument('--lr', type=float, default=1e-3, help='learning rate (default 1e-3; lower for --init)')
     te.add_argument('--window-stride', type=int, default=8, help='a training window every this many frames (default 8)')
     td.add_argument('--cache-windows', type=int, default=6000, help='rolled-out and tracked windows in the cache (default 6000; at most the '
                                                         'training windows)')

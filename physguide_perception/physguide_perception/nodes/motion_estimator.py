@@ -19,6 +19,12 @@ When the tracker fails (not there, or no answer within ``track_timeout_s``), the
 estimate get ``tracker_unavailable`` and later frames get it at once, without waiting, until the
 tracker's service is back (it is probed every ``tracker_retry_s``); then tracking resumes.
 
+The detector's own 3D keypoints (``keypoints/world``, physguide_msgs/Keypoints3D: MediaPipe's
+world landmarks from ``keypoint_detector``) go into the encoder beside the 2D keypoints of the
+same stamp when ``world_keypoints`` is true and the models take them (the shipped ones do); a
+frame waits at most ``world_wait_s`` for its 3D once that topic has been seen, and a frame
+without them is estimated from 2D alone (a bag without the topic works as before).
+
 Keypoints are undistorted with the camera_info's distortion model (``plumb_bob``,
 ``rational_polynomial`` or ``equidistant``; :mod:`physguide_perception.undistort`) before they
 are used, so the estimator's pinhole camera sees them where an ideal lens would have put them.
@@ -49,6 +55,7 @@ committed.
 from __future__ import annotations
 
 import queue
+import sys
 import threading
 import time
 
@@ -63,12 +70,12 @@ from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from physguide_msgs.msg import HumanMotion, Keypoints2D, TrackingStatus
+from physguide_msgs.msg import HumanMotion, Keypoints2D, Keypoints3D, TrackingStatus
 from physguide_msgs.srv import TrackMotion
 
 from physguide_physics.rotations import quat_to_matrix
 
-from ..conversions import keypoints_msg_to_arrays
+from ..conversions import keypoints3d_msg_to_array, keypoints_msg_to_arrays
 from ..features import MIN_CONFIDENCE
 from ..keypoints import CheckConfig, check_frame
 from ..camera_estimate import BodyHeights, estimate_camera_from_feet
@@ -229,6 +236,11 @@ class MotionEstimatorNode(CheckedParameters, Node):
         d('max_queue', 1000, ParameterDescriptor(description='keypoint frames waiting for the worker at most; '
                                                              'a frame beyond gets status dropped at once',
                                                  integer_range=[IntegerRange(from_value=1, to_value=100000)], **ro))
+        d('world_keypoints', True, ParameterDescriptor(
+            description='use the detector\'s 3D keypoints (keypoints/world) in the encoder when they come', **ro))
+        d('world_wait_s', 0.1, ParameterDescriptor(
+            description='once keypoints/world has been seen, a frame waits this long for its 3D keypoints '
+                        '(then it is estimated from 2D alone)', **ro))
         d('camera_wait_s', 2.0, ParameterDescriptor(description='frames wait this long for the first '
                                                                 'camera_info, then get status no_camera_info', **ro))
         gp = lambda n: self.get_parameter(n).value  # noqa: E731
@@ -287,6 +299,13 @@ class MotionEstimatorNode(CheckedParameters, Node):
         self.create_subscription(Keypoints2D, 'keypoints', self._on_keypoints_msg, qos,
                                  event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_lost))
         self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info, 10)
+        self._world: dict[int, np.ndarray | None] = {}     # stamp (ns) -> the detector's 3D keypoints
+        self._world_seen = None                            # monotonic time of the last keypoints/world
+        self._world_cv = threading.Condition()
+        self.world_wait = float(gp('world_wait_s'))
+        self.world_used = 0                                # frames estimated with 3D keypoints
+        if gp('world_keypoints') and self.models.landmark_dim:
+            self.create_subscription(Keypoints3D, 'keypoints/world', self._on_world, qos)
         self.create_subscription(PoseStamped, 'camera_pose', self._on_camera_pose, 10)
         self._kinematic = self.create_publisher(HumanMotion, 'motion/kinematic', 100)
         self._status = self.create_publisher(TrackingStatus, 'motion/status', 100)
@@ -315,6 +334,38 @@ class MotionEstimatorNode(CheckedParameters, Node):
                                  f'queue_overflow: {self.max_queue} frames were waiting for the estimator')
             return
         self._queue.put(('kp', msg))
+
+    def _on_world(self, msg: Keypoints3D) -> None:
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        arr = keypoints3d_msg_to_array(msg) if msg.layout in ('coco17', '') else None
+        if arr is None and msg.person_id >= 0:
+            self.get_logger().warning(f'keypoints/world at {stamp} ns: layout {msg.layout!r} with '
+                                      f'{len(msg.x)} points, expected coco17 with 17: not used',
+                                      throttle_duration_sec=2.0)
+        with self._world_cv:
+            self._world[stamp] = arr
+            self._world_seen = time.monotonic()
+            while len(self._world) > 3000:          # about 100 s at 30 fps: frames never asked for
+                self._world.pop(next(iter(self._world)))
+            self._world_cv.notify_all()
+
+    def _world_for(self, stamp: int, person_id: int) -> np.ndarray | None:
+        """The detector's 3D keypoints of the frame at ``stamp`` (waiting up to ``world_wait_s`` when
+        the topic is live), or None."""
+        with self._world_cv:
+            if self._world_seen is None:
+                return None
+            deadline = time.monotonic() + self.world_wait
+            while stamp not in self._world and time.monotonic() - self._world_seen < 2.0:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self._world_cv.wait(left)
+            arr = self._world.pop(stamp, None)
+        if arr is None or person_id < 0:
+            return None
+        self.world_used += 1
+        return arr
 
     def _on_lost(self, info) -> None:
         n = int(info.total_count_change)
@@ -357,6 +408,9 @@ class MotionEstimatorNode(CheckedParameters, Node):
     def destroy_node(self):
         self._stop.set()
         self._queue.put(('stop', None))
+        if self._world_seen is not None:
+            print(f'[motion_estimator] {self.world_used} frames estimated with the detector\'s 3D keypoints '
+                  '(keypoints/world)', file=sys.stderr, flush=True)
         return super().destroy_node()
 
     # -- worker ------------------------------------------------------------------------------------
@@ -599,7 +653,8 @@ class MotionEstimatorNode(CheckedParameters, Node):
             if verdict.reason != 'no_person':
                 self.get_logger().warning(f'frame {stamp} ns: {verdict.reason}: {verdict.message}',
                                           throttle_duration_sec=1.0)
-        self._emit(self.estimator.push(stamp, kp, msg.header.stamp))
+        world = self._world_for(stamp, msg.person_id) if verdict.ok else None
+        self._emit(self.estimator.push(stamp, kp, msg.header.stamp, world))
 
     def _emit(self, frames) -> None:
         for fr in frames:

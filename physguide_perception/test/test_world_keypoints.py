@@ -1,0 +1,117 @@
+"""The detector's 3D keypoints in the estimator (ROS-free, the shipped networks): the shipped
+sample walk with its 2D detections and synthetic 3D keypoints of the same frames
+(:func:`physguide_physics.synth.observe_3d`), estimated with and without them."""
+
+import numpy as np
+import pytest
+
+from physguide_perception.features import LANDMARK_DIM, LANDMARK_VALID, landmark_features
+from physguide_perception.motion import Kinematics, camera_from_info
+from physguide_perception.resample import ResampledEstimator
+from physguide_perception.runtime import MotionModels
+from physguide_perception.sampling import EstimatorConfig, LocalTracker, SamplerConfig, SlidingWindowEstimator
+from physguide_physics import metrics
+from physguide_physics.skeleton import JOINTS
+from physguide_physics.synth import Landmark3DErrorModel, observe_3d
+from physguide_physics.tracker import Tracker
+
+BODY = ['left_shoulder', 'right_shoulder', 'left_elbow', 'right_elbow', 'left_wrist', 'right_wrist',
+        'left_hip', 'right_hip', 'left_knee', 'right_knee', 'left_ankle', 'right_ankle']   # COCO 5..16
+
+
+@pytest.fixture(scope='module')
+def sample():
+    from physguide_bringup.bagio import decode_messages
+    from physguide_bringup.demo import SAMPLE, SAMPLE_BODY
+    from physguide_perception.training import subject_humanoid
+    from physguide_physics.rotations import quat_to_matrix
+    kps = np.array([np.column_stack([m.x, m.y, m.confidence]) if len(m.x) == 17 else np.full((17, 3), np.nan)
+                    for _, m in decode_messages(SAMPLE, ['/keypoints'])])
+    gt = np.array([[[p.x, p.y, p.z] for p in m.positions] for _, m in decode_messages(SAMPLE, ['/ground_truth/motion'])])
+    info = next(m for _, m in decode_messages(SAMPLE, ['/camera_info']))
+    pose = next(m for _, m in decode_messages(SAMPLE, ['/ground_truth/camera_pose'])).pose
+    q = pose.orientation
+    cam = camera_from_info({'k': list(info.k), 'width': info.width, 'height': info.height},
+                           quat_to_matrix(np.array([q.w, q.x, q.y, q.z])).T,
+                           np.array([pose.position.x, pose.position.y, pose.position.z]))
+    # COCO-17 in the world: the body keypoints are joints, the face the head joint (the encoder is
+    # told little by the face in 3D)
+    coco = np.empty((len(gt), 17, 3))
+    coco[:, :5] = gt[:, [JOINTS.index('head')]]
+    coco[:, 5:] = gt[:, [JOINTS.index(j) for j in BODY]]
+    world = observe_3d(coco, cam, np.random.default_rng(0), Landmark3DErrorModel())
+    return kps, gt, cam, subject_humanoid(SAMPLE_BODY), world, coco
+
+
+@pytest.fixture(scope='module')
+def models():
+    return MotionModels()
+
+
+def _run(sample, models, cfg, world=None, resampled=False):
+    kps, gt, cam, hum, _, _ = sample
+    est = SlidingWindowEstimator(models, hum, cam, cfg, LocalTracker(Tracker(hum)) if cfg.physics else None, seed=0)
+    est.reset()
+    if resampled:
+        est = ResampledEstimator(est)
+    frames = []
+    for f in range(len(kps)):
+        lm = None if world is None else world[f]
+        frames += est.push(f * 33_333_333, kps[f], f, lm) if resampled else est.push(f, kps[f], lm)
+    frames += est.flush()
+    assert len(frames) == len(kps)
+    frames.sort(key=lambda fr: fr.stamp)
+    q = np.array([fr.qpos for fr in frames])
+    _, coco = Kinematics(hum)(q)
+    return coco, np.mean([fr.status == 'ok' for fr in frames])
+
+
+def _pa12(coco, truth):
+    return metrics.pa_mpjpe(coco[:, 5:], truth[:, 5:])
+
+
+def test_the_shipped_encoder_takes_3d_keypoints_and_none_means_2d_alone(models):
+    assert models.landmark_dim == LANDMARK_DIM
+    rng = np.random.default_rng(0)
+    feats = rng.normal(size=(16, 56))
+    none = models.encode(feats)
+    missing = models.encode(feats, np.full((16, 17, 4), np.nan))       # a bag without keypoints/world
+    np.testing.assert_array_equal(none[0], missing[0])
+    lm = np.concatenate([rng.normal(0, 0.3, (16, 17, 3)), np.ones((16, 17, 1))], axis=-1)
+    assert np.abs(models.encode(feats, lm)[0] - none[0]).max() > 1e-3   # the input is used
+
+
+def test_landmark_features_layout():
+    lm = np.concatenate([np.arange(17 * 3, dtype=float).reshape(1, 17, 3) / 100, np.full((1, 17, 1), 0.8)], -1)
+    lm = np.repeat(lm, 3, axis=0)
+    lm[1] = np.nan                   # a frame without 3D
+    lm[2, :14] = np.nan              # too few points
+    f = landmark_features(lm)
+    assert f.shape == (3, LANDMARK_DIM)
+    np.testing.assert_allclose(f[0, :51], lm[0, :, :3].ravel())
+    np.testing.assert_allclose(f[0, 51:68], 0.8)
+    assert f[0, LANDMARK_VALID] == 1 and not f[1].any() and not f[2].any()
+    assert not landmark_features(None, 4).any()
+    with pytest.raises(ValueError):
+        landmark_features(np.zeros((3, 17, 3)))
+
+
+def test_3d_keypoints_make_the_encoder_estimate_better(sample, models):
+    *_, world, truth = sample
+    cfg = EstimatorConfig(physics=False, sampler=SamplerConfig(0, 0, sample=False))
+    without, _ = _run(sample, models, cfg)
+    with_3d, _ = _run(sample, models, cfg, world)
+    e0, e1 = _pa12(without, truth), _pa12(with_3d, truth)
+    detector = _pa12(world[..., :3], truth)
+    print(f'encoder mean PA-MPJPE (12 body keypoints): 2D {e0:.1f} mm, 2D + 3D {e1:.1f} mm; the 3D alone {detector:.1f}')
+    assert e1 < 0.9 * e0
+
+
+def test_3d_keypoints_through_physics_guidance_and_resampling(sample, models):
+    *_, world, truth = sample
+    without, ok0 = _run(sample, models, EstimatorConfig())
+    with_3d, ok1 = _run(sample, models, EstimatorConfig(), world, resampled=True)
+    e0, e1 = _pa12(without, truth), _pa12(with_3d, truth)
+    print(f'guided PA-MPJPE (12 body keypoints): 2D {e0:.1f} mm ({100 * ok0:.0f} % ok), '
+          f'2D + 3D {e1:.1f} mm ({100 * ok1:.0f} % ok)')
+    assert e1 < e0 and ok1 >= ok0 - 0.05
