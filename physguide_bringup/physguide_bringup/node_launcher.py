@@ -23,7 +23,12 @@ def main(argv: list[str] | None = None) -> int:
     except UnknownExecutableError as err:
         print(f'node_launcher: {err}', file=sys.stderr)
         return 2
-    module = importlib.import_module(spec.module)
+    try:
+        module = importlib.import_module(spec.module)
+    except KeyboardInterrupt:
+        # stopped while still importing (the graph stopped early): nothing started, a clean stop
+        print(f'node_launcher: {argv[0]} stopped before it started', file=sys.stderr)
+        return 0
     return int(module.main(args=[spec.executable, *argv[1:]]) or 0)
 
 

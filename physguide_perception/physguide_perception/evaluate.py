@@ -74,8 +74,12 @@ def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) ->
     rows += [Row(f'physics-guided s={min(best_s, T)} T={T}', cfg(True, T, min(best_s, T))) for T in (3, 7, 10)]
     rows.append(Row(f'physics-guided s={best_s} T=5, no smoothing',
                     replace(cfg(True, 5, best_s), smooth=0.0, smooth_root=0.0)))
+    from_mean = replace(base, physics=True, sampler=SamplerConfig(5, best_s, sample=False))
+    rows.append(Row(f'physics-guided s={best_s} T=5 from the encoder mean', from_mean))
     rows.append(Row(DETECTOR_3D, base, detector=True))
     rows.append(Row(f'physics-guided s={best_s} T=5, with the detector\'s 3D', cfg(True, 5, best_s), three_d=True))
+    rows.append(Row(f'physics-guided s={best_s} T=5 from the encoder mean, with the detector\'s 3D', from_mean,
+                    three_d=True))
     rows.append(Row('encoder sample, with the detector\'s 3D', cfg(False, 0, 0), three_d=True))
     mean_tracked = replace(base, physics=True, sampler=SamplerConfig(0, 0, sample=False))
     rows.append(Row('encoder mean + tracking (post), with the detector\'s 3D', mean_tracked, three_d=True))
