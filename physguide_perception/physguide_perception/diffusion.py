@@ -62,12 +62,16 @@ class MotionScheduler:
         self._timesteps: np.ndarray | None = None
 
     # -- inference schedule ---------------------------------------------------------------
-    def set_timesteps(self, num_inference_steps: int) -> None:
-        """Use ``num_inference_steps`` evenly spaced timesteps, from the noisiest down to 0."""
+    def set_timesteps(self, num_inference_steps: int, start: float = 1.0) -> None:
+        """Use ``num_inference_steps`` evenly spaced timesteps from ``start`` of the schedule (1: the
+        noisiest) down to 0."""
         n = self.config.num_train_timesteps
         if not 1 <= num_inference_steps <= n:
             raise ValueError(f'num_inference_steps must be within 1..{n}, got {num_inference_steps}')
-        self._timesteps = np.round(np.linspace(n - 1, 0, num_inference_steps)).astype(np.int64)
+        if not 0.0 < start <= 1.0:
+            raise ValueError(f'start must lie in (0, 1], got {start}')
+        first = max(int(round(start * (n - 1))), num_inference_steps - 1)
+        self._timesteps = np.round(np.linspace(first, 0, num_inference_steps)).astype(np.int64)
 
     @property
     def timesteps(self) -> np.ndarray:

@@ -76,6 +76,8 @@ def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) ->
                     replace(cfg(True, 5, best_s), smooth=0.0, smooth_root=0.0)))
     from_mean = replace(base, physics=True, sampler=SamplerConfig(5, best_s, sample=False))
     rows.append(Row(f'physics-guided s={best_s} T=5 from the encoder mean', from_mean))
+    rows += [Row(f'physics-guided s={best_s} T=5 from {start:g} of the noise', replace(
+        base, physics=True, sampler=SamplerConfig(5, best_s, start=start))) for start in (0.5, 0.25, 0.1)]
     rows.append(Row(DETECTOR_3D, base, detector=True))
     rows.append(Row(f'physics-guided s={best_s} T=5, with the detector\'s 3D', cfg(True, 5, best_s), three_d=True))
     rows.append(Row(f'physics-guided s={best_s} T=5 from the encoder mean, with the detector\'s 3D', from_mean,

@@ -46,6 +46,8 @@ class SamplerConfig:
     guided: int = 1           #: s, physics-guided steps (the last s of the T; 1 measured best, see README)
     gradient: bool = True     #: put the reprojection gradient in the condition (False: tracked motion only)
     sample: bool = True       #: start from a sample of the encoder's Gaussians (False: their mean)
+    start: float = 1.0        #: where on the noise schedule the reverse chain starts (1: pure noise of the
+                              #: encoder's Gaussians, Eq. 10; below: the encoder's mean noised to that level)
 
 
 @dataclass
@@ -129,8 +131,11 @@ def guided_sample(models: MotionModels, window: WindowInput, camera: Camera, cod
     if cfg.steps == 0:
         return models.denormalize(x)
     sched = MotionScheduler(models.scheduler_config)
-    sched.set_timesteps(cfg.steps)
+    sched.set_timesteps(cfg.steps, cfg.start)
     ts = sched.timesteps
+    if cfg.start < 1.0:
+        # x_t of Eq. 10 with the encoder's mean as the clean motion: the chain refines the estimate
+        x = sched.add_noise(mu, x, int(ts[0]))
     plain = condition(window.features, mu)
     for i, t in enumerate(ts):
         if i >= len(ts) - cfg.guided:

@@ -50,3 +50,17 @@ def test_eta_needs_noise_and_bad_arguments_fail():
         s.step(np.zeros(2), 5, np.ones(2))
     with pytest.raises(ValueError, match='unknown schedule'):
         MotionScheduler(SchedulerConfig(schedule='sigmoid'))
+
+
+def test_a_chain_can_start_part_way_down_the_noise_schedule():
+    from physguide_perception.diffusion import MotionScheduler
+    s = MotionScheduler()
+    s.set_timesteps(5)
+    assert list(s.timesteps) == [999, 749, 500, 250, 0]
+    s.set_timesteps(5, start=0.25)
+    assert list(s.timesteps) == [250, 188, 125, 62, 0]
+    s.set_timesteps(3, start=0.001)              # never fewer distinct timesteps than steps
+    assert list(s.timesteps) == [2, 1, 0]
+    for bad in (0.0, 1.5):
+        with pytest.raises(ValueError):
+            s.set_timesteps(5, start=bad)

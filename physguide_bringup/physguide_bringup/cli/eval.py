@@ -17,7 +17,8 @@ def cmd_eval(args) -> int:
                                                                 ('min_frames', args.min_frames),
                                                                 ('min_keypoints', args.min_keypoints),
                                                                 ('smooth', args.smooth),
-                                                                ('smooth_root', args.smooth_root)) if v is not None})
+                                                                ('smooth_root', args.smooth_root),
+                                                                ('window', args.window)) if v is not None})
         base.validate()
     except ValueError as err:
         return error('physguide eval', str(err))
@@ -96,6 +97,8 @@ def add_arguments(sub) -> None:
                     'every row whose name contains it')
     ev.add_argument('--clips', nargs='+', help='only clips whose id contains one of these')
     ev.add_argument('--best-s', type=int, default=1, help='s for the no-gradient and T rows (default 1)')
+    ev.add_argument('--window', type=int, help='estimator window in every row, frames (default: the node\'s, 16; '
+                    'the networks were trained on 16)')
     ev.add_argument('--stride', type=int, help='estimator stride in every row (default: the node\'s, 2)')
     ev.add_argument('--lookahead', type=int, help='estimator look-ahead in every row (default: the node\'s, 2)')
     ev.add_argument('--min-frames', type=int, help='frames before the first estimate of a track (default 8)')

@@ -188,6 +188,10 @@ class MotionEstimatorNode(CheckedParameters, Node):
         d('guided', s.guided, ParameterDescriptor(description='physics-guided steps s (the last s of T)',
                                                   integer_range=[IntegerRange(from_value=0, to_value=50)], **ro))
         d('gradient', s.gradient, ParameterDescriptor(description='reprojection gradient in the condition', **ro))
+        d('start', s.start, ParameterDescriptor(
+            description='where on the noise schedule the reverse chain starts: 1 from pure noise of the encoder\'s '
+                        'Gaussians; below 1 from the encoder\'s estimate noised to that level (the chain refines it)',
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=1.0)], **ro))
         d('physics', e.physics, ParameterDescriptor(description='commit through the tracker (false: kinematic '
                                                                 'output only, no joint_states)', **ro))
         d('max_gap', e.max_gap, ParameterDescriptor(description='frames without a detection before the '
@@ -253,7 +257,8 @@ class MotionEstimatorNode(CheckedParameters, Node):
                                    max_gap=int(gp('max_gap')), smooth=float(gp('smooth')),
                                    smooth_root=float(gp('smooth_root')),
                                    min_frames=int(gp('min_frames')), min_keypoints=int(gp('min_keypoints')),
-                                   sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient'))))
+                                   sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient')),
+                                                         start=float(gp('start'))))
         self.cfg.validate()
         if self.cfg.sampler.guided > self.cfg.sampler.steps:
             raise ValueError(f'guided ({self.cfg.sampler.guided}) must not exceed steps ({self.cfg.sampler.steps})')
