@@ -10,7 +10,8 @@
   encoder's mean, reprojection-gradient vectors of the tracked joints (Eq. 12), tracking
   success mask] (:mod:`.guidance`). A
   stack of dilated temporal convolutions with the timestep embedding added; the output is a
-  correction added to x_t.
+  correction added to the encoder's mean (``residual`` 'prior'; the models before it corrected
+  x_t, 'x_t'), so the denoiser refines the encoder's estimate rather than rebuilding it.
 
 Shapes: B windows, H frames, D = MOTION_DIM, F = FEATURE_DIM, C = condition size.
 """
@@ -56,6 +57,9 @@ class DenoiserConfig:
     dilations: tuple = (1, 2, 4, 1)  #: one residual block per entry
     time_embed: int = 64             #: sinusoidal timestep embedding size
     num_train_timesteps: int = 1000  #: t is divided by this before embedding
+    residual: str = 'prior'          #: the prediction is this plus the network's output: 'prior' (the
+                                     #: encoder's mean in c_t; the output layer starts at zero, so an
+                                     #: untrained denoiser returns the encoder's estimate) or 'x_t'
 
 
 class Encoder(nn.Module):
@@ -112,6 +116,11 @@ class Denoiser(nn.Module):
         self.time = nn.Sequential(nn.Linear(c.time_embed, c.width), nn.SiLU(), nn.Linear(c.width, c.width))
         self.blocks = nn.ModuleList(_Block(c.width, c.kernel, d) for d in c.dilations)
         self.out = nn.Sequential(nn.SiLU(), nn.Linear(c.width, c.motion_dim))
+        if c.residual not in ('prior', 'x_t'):
+            raise ValueError(f"residual must be 'prior' or 'x_t', got {c.residual!r}")
+        if c.residual == 'prior':
+            nn.init.zeros_(self.out[1].weight)
+            nn.init.zeros_(self.out[1].bias)
 
     def forward(self, x_t: torch.Tensor, t: torch.Tensor, condition: torch.Tensor) -> torch.Tensor:
         """x_t (B, H, D), t (B,) float timesteps, condition (B, H, C) -> predicted x_0 (B, H, D)."""
@@ -123,7 +132,8 @@ class Denoiser(nn.Module):
         h = h.transpose(1, 2)                                                        # (B, W, H)
         for block in self.blocks:
             h = block(h)
-        return x_t + self.out(h.transpose(1, 2))
+        base = x_t if c.residual == 'x_t' else rest[..., :c.prior_dim]
+        return base + self.out(h.transpose(1, 2))
 
 
 def widen_encoder_input(state: dict, old: EncoderConfig, new: EncoderConfig) -> dict:

@@ -736,7 +736,7 @@ def load_denoiser(path: str | Path) -> tuple[Denoiser, dict]:
     if not path.is_file():
         raise TrainingError(f'{path} not found: run `physguide train denoiser` first')
     ckpt = torch.load(path, map_location='cpu', weights_only=True)
-    cfg = dict(ckpt['config'])
+    cfg = {'residual': 'x_t'} | dict(ckpt['config'])      # denoisers from before 'residual' corrected x_t
     cfg['dilations'] = tuple(cfg['dilations'])
     model = Denoiser(DenoiserConfig(**cfg))
     model.load_state_dict(ckpt['state_dict'])

@@ -39,7 +39,9 @@ def test_smoke_training_lowers_the_losses_and_exports_with_parity(data, tmp_path
     assert enc['final']['val_total'] < enc['first']['val_total']
     den = train_denoiser(data, models, DenoiserTrainConfig(epochs=4, cache_windows=24, workers=1),
                          progress=False)
-    assert den['final']['val_total'] < den['first']['val_total']
+    # the denoiser's validation set gains the guided windows once the cache is rolled out, so its
+    # total is not comparable across that epoch; the joint error on it is what must fall
+    assert den['final']['val_mpjpe_mm'] < den['first']['val_mpjpe_mm']
     for name in ('encoder', 'denoiser'):
         assert (models / f'{name}.pt').is_file() and (models / f'{name}_loss.png').stat().st_size > 0
         rows = (models / f'{name}_log.csv').read_text().splitlines()
