@@ -204,6 +204,9 @@ class KeypointDetectorNode(CheckedParameters, Node):
         if reason not in ('ok', 'no_person', 'person_switched'):
             self.get_logger().warning(f'image {stamp} ns rejected: {reason}: {text}', throttle_duration_sec=1.0)
         self.counts[reason] = self.counts.get(reason, 0) + 1
+        if self._world is not None:          # first, so that a consumer has it when the keypoints come
+            world = self.detector.last_world if keypoints is not None else None
+            self._world.publish(world_to_keypoints3d_msg(msg.header, world, person_id=self.person_id))
         if keypoints is not None:
             if out_size != image_size:
                 keypoints = keypoints.copy()
@@ -212,9 +215,6 @@ class KeypointDetectorNode(CheckedParameters, Node):
             self._pub.publish(coco17_to_keypoints_msg(msg.header, keypoints, out_size, person_id=self.person_id))
         else:
             self._pub.publish(empty_keypoints_msg(msg.header, out_size))
-        if self._world is not None:
-            world = self.detector.last_world if keypoints is not None else None
-            self._world.publish(world_to_keypoints3d_msg(msg.header, world, person_id=self.person_id))
         status = TrackingStatus()
         status.header = msg.header
         status.success = reason in ('ok', 'person_switched')

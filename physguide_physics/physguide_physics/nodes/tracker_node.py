@@ -16,9 +16,7 @@ from __future__ import annotations
 
 import json
 import threading
-from pathlib import Path
 
-import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from ..node_runtime import CheckedParameters
