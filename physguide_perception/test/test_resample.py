@@ -5,32 +5,20 @@ tracker."""
 import numpy as np
 import pytest
 
-from physguide_perception.motion import Kinematics, camera_from_info
+from physguide_perception.motion import Kinematics
 from physguide_perception.resample import ResampledEstimator, interpolate_qpos
 from physguide_perception.runtime import MotionModels
 from physguide_perception.sampling import EstimatorConfig, LocalTracker, SlidingWindowEstimator
 from physguide_physics.tracker import Tracker
+
+from walk_sample import load_sample_walk
 
 PERIOD = 1_000_000_000 // 30
 
 
 @pytest.fixture(scope='module')
 def sample():
-    from physguide_bringup.bagio import decode_messages
-    from physguide_bringup.demo import SAMPLE, SAMPLE_BODY
-    from physguide_perception.training import subject_humanoid
-    from physguide_physics.rotations import quat_to_matrix
-    kps = np.array([np.column_stack([m.x, m.y, m.confidence]) if len(m.x) == 17 else np.full((17, 3), np.nan)
-                    for _, m in decode_messages(SAMPLE, ['/keypoints'])])
-    gt = np.array([[[p.x, p.y, p.z] for p in m.positions] for _, m in decode_messages(SAMPLE, ['/ground_truth/motion'])])
-    info = next(m for _, m in decode_messages(SAMPLE, ['/camera_info']))
-    pose = next(m for _, m in decode_messages(SAMPLE, ['/ground_truth/camera_pose'])).pose
-    q = pose.orientation
-    cam = camera_from_info({'k': list(info.k), 'width': info.width, 'height': info.height},
-                           quat_to_matrix(np.array([q.w, q.x, q.y, q.z])).T,
-                           np.array([pose.position.x, pose.position.y, pose.position.z]))
-    hum = subject_humanoid(SAMPLE_BODY)
-    return kps, gt, cam, hum
+    return load_sample_walk()
 
 
 def _estimator(sample, models):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from physguide_perception.features import LANDMARK_DIM, LANDMARK_VALID, landmark_features
-from physguide_perception.motion import Kinematics, camera_from_info
+from physguide_perception.motion import Kinematics
 from physguide_perception.resample import ResampledEstimator
 from physguide_perception.runtime import MotionModels
 from physguide_perception.sampling import EstimatorConfig, LocalTracker, SamplerConfig, SlidingWindowEstimator
@@ -15,32 +15,22 @@ from physguide_physics.skeleton import JOINTS
 from physguide_physics.synth import Landmark3DErrorModel, observe_3d
 from physguide_physics.tracker import Tracker
 
+from walk_sample import load_sample_walk
+
 BODY = ['left_shoulder', 'right_shoulder', 'left_elbow', 'right_elbow', 'left_wrist', 'right_wrist',
         'left_hip', 'right_hip', 'left_knee', 'right_knee', 'left_ankle', 'right_ankle']   # COCO 5..16
 
 
 @pytest.fixture(scope='module')
 def sample():
-    from physguide_bringup.bagio import decode_messages
-    from physguide_bringup.demo import SAMPLE, SAMPLE_BODY
-    from physguide_perception.training import subject_humanoid
-    from physguide_physics.rotations import quat_to_matrix
-    kps = np.array([np.column_stack([m.x, m.y, m.confidence]) if len(m.x) == 17 else np.full((17, 3), np.nan)
-                    for _, m in decode_messages(SAMPLE, ['/keypoints'])])
-    gt = np.array([[[p.x, p.y, p.z] for p in m.positions] for _, m in decode_messages(SAMPLE, ['/ground_truth/motion'])])
-    info = next(m for _, m in decode_messages(SAMPLE, ['/camera_info']))
-    pose = next(m for _, m in decode_messages(SAMPLE, ['/ground_truth/camera_pose'])).pose
-    q = pose.orientation
-    cam = camera_from_info({'k': list(info.k), 'width': info.width, 'height': info.height},
-                           quat_to_matrix(np.array([q.w, q.x, q.y, q.z])).T,
-                           np.array([pose.position.x, pose.position.y, pose.position.z]))
+    kps, gt, cam, hum = load_sample_walk()
     # COCO-17 in the world: the body keypoints are joints, the face the head joint (the encoder is
     # told little by the face in 3D)
     coco = np.empty((len(gt), 17, 3))
     coco[:, :5] = gt[:, [JOINTS.index('head')]]
     coco[:, 5:] = gt[:, [JOINTS.index(j) for j in BODY]]
     world = observe_3d(coco, cam, np.random.default_rng(0), Landmark3DErrorModel())
-    return kps, gt, cam, subject_humanoid(SAMPLE_BODY), world, coco
+    return kps, gt, cam, hum, world, coco
 
 
 @pytest.fixture(scope='module')
