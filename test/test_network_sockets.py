@@ -38,7 +38,11 @@ def sockets_of(pid: int) -> list[tuple[str, str, int, str]]:
     for kind in ('udp', 'udp6', 'tcp', 'tcp6'):
         tables.update(_table(kind))
     out = []
-    for fd in Path(f'/proc/{pid}/fd').iterdir():
+    try:
+        fds = list(Path(f'/proc/{pid}/fd').iterdir())
+    except FileNotFoundError:       # a short-lived helper process that has ended: it binds nothing
+        return out
+    for fd in fds:
         try:
             m = re.match(r'socket:\[(\d+)\]', os.readlink(fd))
         except OSError:
@@ -50,8 +54,15 @@ def sockets_of(pid: int) -> list[tuple[str, str, int, str]]:
 
 def _children(pid: int) -> list[int]:
     kids = []
-    for task in Path(f'/proc/{pid}/task').iterdir():
-        text = (task / 'children').read_text().split()
+    try:
+        tasks = list(Path(f'/proc/{pid}/task').iterdir())
+    except FileNotFoundError:       # ended meanwhile
+        return kids
+    for task in tasks:
+        try:
+            text = (task / 'children').read_text().split()
+        except (FileNotFoundError, ProcessLookupError):
+            continue
         kids += [int(k) for k in text]
     return kids + [g for k in kids for g in _children(k)]
 
