@@ -39,6 +39,14 @@ def fixed_inputs(frames: int = 16, seed: int = 0) -> dict:
             'condition': rng.normal(0, 1, (1, frames, CONDITION_DIM)).astype(np.float32)}
 
 
+def encoder_inputs(encoder, x: dict) -> tuple:
+    """The encoder's inputs from :func:`fixed_inputs`: the features, and the 3D-keypoint features
+    when the encoder takes them."""
+    dim = encoder.config.landmark_dim
+    feats = torch.from_numpy(x['features'])
+    return (feats, torch.from_numpy(x['landmarks'][..., :dim])) if dim else (feats,)
+
+
 def export(models_dir: str | Path, out_dir: str | Path) -> dict:
     """Export both networks; returns model.json's content (also written)."""
     models, out = Path(models_dir), Path(out_dir)
@@ -48,10 +56,8 @@ def export(models_dir: str | Path, out_dir: str | Path) -> dict:
     x = fixed_inputs()
     with warnings.catch_warnings():
         warnings.simplefilter('ignore')
-        three_d = bool(encoder.config.landmark_dim)
-        inputs = ((torch.from_numpy(x['features']), torch.from_numpy(x['landmarks'][..., :encoder.config.landmark_dim]))
-                  if three_d else (torch.from_numpy(x['features']),))
-        names = ['features', 'landmarks'] if three_d else ['features']
+        inputs = encoder_inputs(encoder, x)
+        names = ['features', 'landmarks'][:len(inputs)]
         torch.onnx.export(encoder, inputs, str(out / 'encoder.onnx'),
                           input_names=names, output_names=['mean', 'log_std'],
                           dynamic_axes={**{n: {1: 'frames'} for n in names}, 'mean': {1: 'frames'},
@@ -90,10 +96,10 @@ def parity(models_dir: str | Path, onnx_dir: str | Path, frames: int = 16) -> di
     rt = MotionModels(onnx_dir)
     x = fixed_inputs(frames)
     with torch.no_grad():
-        lm = torch.from_numpy(x['landmarks'][..., :encoder.config.landmark_dim]) if encoder.config.landmark_dim else None
-        mean, log_std = encoder(torch.from_numpy(x['features']), lm)
+        inputs = encoder_inputs(encoder, x)
+        mean, log_std = encoder(*inputs)
         x0 = denoiser(torch.from_numpy(x['x_t']), torch.from_numpy(x['t']), torch.from_numpy(x['condition']))
-    o_mean, o_log_std = rt.encode_raw(x['features'], lm.numpy() if lm is not None else None)
+    o_mean, o_log_std = rt.encode_raw(*(t.numpy() for t in inputs))
     o_x0 = rt.denoise_raw(x['x_t'], x['t'], x['condition'])
     return {'encoder_mean': float(np.abs(mean.numpy() - o_mean).max()),
             'encoder_log_std': float(np.abs(log_std.numpy() - o_log_std).max()),

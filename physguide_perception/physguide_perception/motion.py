@@ -99,10 +99,8 @@ def camera_pose_from_extrinsics(rotation, translation) -> tuple[np.ndarray, np.n
     if not (np.isfinite(r).all() and np.isfinite(t).all()):
         raise MotionError('camera extrinsics must be finite')
     if r.size == 3:
-        angle = float(np.linalg.norm(r))
-        k = r / angle if angle > 1e-12 else np.zeros(3)
-        kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-        rot = np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * kx @ kx
+        from physguide_physics.rotations import rotvec_to_matrix
+        rot = rotvec_to_matrix(r)
     elif r.size == 4:
         from physguide_physics.rotations import quat_to_matrix
         if np.linalg.norm(r) < 1e-9:

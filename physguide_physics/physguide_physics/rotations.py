@@ -53,6 +53,19 @@ def sixd_to_matrix(d6: np.ndarray) -> np.ndarray:
     return np.stack([x, y, z], axis=-1)
 
 
+def rotvec_to_matrix(v: np.ndarray) -> np.ndarray:
+    """(..., 3) rotation vectors (axis times angle, Rodrigues) -> (..., 3, 3); a zero vector gives
+    the identity."""
+    v = np.asarray(v, dtype=np.float64)
+    th = np.linalg.norm(v, axis=-1, keepdims=True)
+    k = v / np.maximum(th, 1e-12)
+    K = np.zeros(v.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -k[..., 2], k[..., 1], -k[..., 0]
+    K = K - np.swapaxes(K, -1, -2)
+    th = th[..., None]
+    return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * (K @ K)
+
+
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """(..., 4) unit quaternions w, x, y, z -> (..., 3, 3)."""
     q = np.asarray(q, dtype=np.float64)

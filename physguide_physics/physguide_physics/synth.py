@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import Camera, look_at
+from .rotations import rotvec_to_matrix
 
 #: COCO keypoint spreads (OKS sigmas), COCO-17 order.
 COCO_SIGMAS = np.array([0.026, 0.025, 0.025, 0.035, 0.035, 0.079, 0.079, 0.072, 0.072,
@@ -288,17 +289,6 @@ def _correlated(rng: np.random.Generator, n: int, shape: tuple, rho: float) -> n
     return out
 
 
-def _rotvec_matrix(v: np.ndarray) -> np.ndarray:
-    """(..., 3) rotation vectors -> (..., 3, 3) matrices (Rodrigues)."""
-    th = np.linalg.norm(v, axis=-1, keepdims=True)
-    k = v / np.maximum(th, 1e-12)
-    K = np.zeros(v.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -k[..., 2], k[..., 1], -k[..., 0]
-    K = K - np.swapaxes(K, -1, -2)
-    th = th[..., None]
-    return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * (K @ K)
-
-
 def observe_3d(sites: np.ndarray, camera: Camera, rng: np.random.Generator,
                model: Landmark3DErrorModel = Landmark3DErrorModel(), fps: float = 30.0) -> np.ndarray:
     """A detector's 3D keypoints of (F, 17, 3) COCO-17 world positions seen by ``camera``:
@@ -325,7 +315,7 @@ def observe_3d(sites: np.ndarray, camera: Camera, rng: np.random.Generator,
             root = out[flipped, limb[0], 2][:, None]
             out[np.ix_(flipped, limb[1:], [2])] = (2 * root - out[flipped][:, limb[1:], 2])[..., None]
     out = out + _correlated(rng, n, (17, 3), rho) * sd * gain + rng.normal(size=(n, 17, 3)) * jit * gain
-    rot = _rotvec_matrix(_correlated(rng, n, (3,), rho) * np.radians(model.rotation_deg) / np.sqrt(3))
+    rot = rotvec_to_matrix(_correlated(rng, n, (3,), rho) * np.radians(model.rotation_deg) / np.sqrt(3))
     out = np.einsum('fij,fkj->fki', rot, out)
     out *= np.exp(_correlated(rng, n, (), rho) * model.scale_sd)[:, None, None]
     out -= 0.5 * (out[:, 11] + out[:, 12])[:, None]

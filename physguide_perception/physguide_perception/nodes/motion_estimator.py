@@ -81,7 +81,7 @@ from ..keypoints import CheckConfig, check_frame
 from ..camera_estimate import BodyHeights, estimate_camera_from_feet
 from ..motion import MotionError, camera_from_info, camera_pose_from_extrinsics, camera_pose_from_parameters
 from ..runtime import DEFAULT_MODELS, MotionModels
-from ..resample import ResampledEstimator
+from ..resample import ResampledEstimator, stamp_ns
 from ..sampling import EstimatorConfig, SamplerConfig, SlidingWindowEstimator, TrackOutcome
 from ..undistort import DistortionError, has_distortion, undistort_pixels
 
@@ -341,7 +341,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
         self._queue.put(('kp', msg))
 
     def _on_world(self, msg: Keypoints3D) -> None:
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = stamp_ns(msg.header.stamp)
         arr = keypoints3d_msg_to_array(msg) if msg.layout in ('coco17', '') else None
         if arr is None and msg.person_id >= 0:
             self.get_logger().warning(f'keypoints/world at {stamp} ns: layout {msg.layout!r} with '
@@ -635,7 +635,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
         self._push(msg, verdict)
 
     def _push(self, msg: Keypoints2D, verdict, held: bool = False) -> None:
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = stamp_ns(msg.header.stamp)
         if not held:                 # a frame as it arrives (not one released after the floor estimate)
             if msg.person_id >= 0 and verdict.ok and not self._floor_pending:
                 if self._person is not None and msg.person_id != self._person:
@@ -644,7 +644,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
             if self._floor_pending:
                 self._floor_frames.append((msg, verdict))
                 first = self._floor_frames[0][0].header.stamp
-                if stamp - (first.sec * 1_000_000_000 + first.nanosec) >= self.floor_span * 1e9:
+                if stamp - stamp_ns(first) >= self.floor_span * 1e9:
                     self._floor_from_feet()
                 return
         if verdict.ok:
@@ -666,7 +666,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
             header = Header(stamp=fr.stamp, frame_id=self.frame_id)
             if fr.kinematic is not None:
                 self._kinematic.publish(self._motion_msg(header, fr.kinematic))
-            note = self._input_notes.pop(fr.stamp.sec * 1_000_000_000 + fr.stamp.nanosec, '')
+            note = self._input_notes.pop(stamp_ns(fr.stamp), '')
             self._publish_status(header, fr.success, fr.status, f'input {note}' if note else '')
 
     def _publish_status(self, header, ok: bool, reason: str, message: str) -> None:
