@@ -80,9 +80,13 @@ def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) ->
         base, physics=True, sampler=SamplerConfig(5, best_s, start=start))) for start in (0.5, 0.25, 0.1)]
     rows.append(Row(DETECTOR_3D, base, detector=True))
     rows.append(Row(f'physics-guided s={best_s} T=5, with the detector\'s 3D', cfg(True, 5, best_s), three_d=True))
+    no_blend = cfg(True, 5, best_s)
+    rows.append(Row(f'physics-guided s={best_s} T=5, the detector\'s 3D in the encoder only (not blended)',
+                    replace(no_blend, fusion=replace(no_blend.fusion, weight=0.0)), three_d=True))
     rows.append(Row(f'physics-guided s={best_s} T=5 from the encoder mean, with the detector\'s 3D', from_mean,
                     three_d=True))
     rows.append(Row('encoder sample, with the detector\'s 3D', cfg(False, 0, 0), three_d=True))
+    rows.append(Row('encoder + tracking (post-processing), with the detector\'s 3D', cfg(True, 0, 0), three_d=True))
     mean_tracked = replace(base, physics=True, sampler=SamplerConfig(0, 0, sample=False))
     rows.append(Row('encoder mean + tracking (post), with the detector\'s 3D', mean_tracked, three_d=True))
     rows.append(Row('encoder mean (not a sample) + tracking (post-processing)', mean_tracked))

@@ -32,6 +32,7 @@ from physguide_physics.camera import Camera
 
 from .diffusion import MotionScheduler
 from .features import VALID, observation_features
+from .fusion import FusionConfig, LandmarkFusion
 from .keypoints import MIN_KEYPOINTS
 from .guidance import GRAD_DIM, condition, reprojection_gradient
 from .motion import SCALE, Kinematics, MotionCodec
@@ -175,6 +176,8 @@ class EstimatorConfig:
     min_keypoints: int = MIN_KEYPOINTS  #: keypoints (of 17) a detection needs to count; fewer (a person mostly out of
                               #: view) is filled in like a missing detection, and the track ends after max_gap
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)  #: blending of the detector's 3D keypoints
+                              #: into each final window (:mod:`.fusion`; only where frames have them)
 
     def validate(self) -> None:
         if self.stride < 1 or self.lookahead < 0 or self.window < 2:
@@ -186,6 +189,7 @@ class EstimatorConfig:
             raise ValueError(f'min_keypoints ({self.min_keypoints}) must be within 1..17')
         if not 0 <= self.min_frames <= self.window:
             raise ValueError(f'min_frames ({self.min_frames}) must be within 0..window ({self.window})')
+        self.fusion.validate()
 
 
 @dataclass
@@ -212,6 +216,7 @@ class SlidingWindowEstimator:
         self.codec = MotionCodec(humanoid)
         self.body_scale = self.codec.scale
         self.kinematics = Kinematics(humanoid)
+        self.fusion = LandmarkFusion(self.kinematics, cfg.fusion)
         self.camera = camera
         self.seed = seed
         self.rng = np.random.default_rng(seed)
@@ -322,7 +327,10 @@ class SlidingWindowEstimator:
             return res
         xd = guided_sample(self.models, WindowInput(feats, kp_norm, lm), self.camera, self.codec, self.kinematics,
                            c.sampler, self.rng, track if c.physics else None)
-        kin = joined(self.codec.decode(xd, self.camera))[first_open:]
+        decoded = self.codec.decode(xd, self.camera)
+        if lm is not None:          # the detector's 3D blended into the frames still open
+            decoded[first_open:] = self.fusion(decoded[first_open:], lm[first_open:], self.camera)
+        kin = joined(decoded)[first_open:]
         frames = []
         if c.physics:
             res = self.tracker.simulate(kin, commit, stamps)

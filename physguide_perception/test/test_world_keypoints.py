@@ -90,19 +90,25 @@ def test_3d_keypoints_make_the_encoder_estimate_better(sample, models):
     seen = np.isfinite(world[:, :, 0]).all(axis=1)
     detector = _pa12(world[seen, :, :3], truth[seen])
     print(f'encoder mean PA-MPJPE (12 body keypoints): 2D {e0:.1f} mm, 2D + 3D {e1:.1f} mm; the 3D alone {detector:.1f}')
-    assert e1 < e0
+    # the encoder input and the blending into the final pose (physguide_perception.fusion) together
+    # beat both the 2D estimate and the detector's own 3D
+    assert e1 < e0 - 5.0 and e1 < detector - 5.0
 
 
 def test_3d_keypoints_through_physics_guidance_and_resampling(sample, models):
     """Guided, the 3D keypoints pair with their frames through the resampler (the same estimate as
-    without it), and over three draws of the 3D keypoints' errors the estimate is no worse than on
-    2D alone (on validation, 99.4 against 100.9 mm PA-MPJPE; one short walk is a noisy test)."""
+    without it), and over three draws of the 3D keypoints' errors the estimate is better than on
+    2D alone and than the detector's 3D itself (on 11 validation clips PA-12 85.2 mm against 108.4
+    without the blending and 103.8 for the detector's 3D; one short walk is a noisy test, hence the
+    three draws and the margins)."""
     kps, gt, cam, hum, _, coco = sample
     without, ok0 = _run(sample, models, EstimatorConfig())
     e0 = _pa12(without, coco)
-    e1, ok1 = [], []
+    e1, ok1, det = [], [], []
     for seed in range(3):
         world = observe_3d(coco, cam, np.random.default_rng(seed), Landmark3DErrorModel())
+        seen = np.isfinite(world[:, :, 0]).all(axis=1)
+        det.append(_pa12(world[seen, :, :3], coco[seen]))
         drawn = (kps, gt, cam, hum, world, coco)
         direct, _ = _run(drawn, models, EstimatorConfig(), world)
         resampled, ok = _run(drawn, models, EstimatorConfig(), world, resampled=True)
@@ -110,5 +116,6 @@ def test_3d_keypoints_through_physics_guidance_and_resampling(sample, models):
         e1.append(_pa12(resampled, coco))
         ok1.append(ok)
     print(f'guided PA-MPJPE (12 body keypoints): 2D {e0:.1f} mm ({100 * ok0:.0f} % ok), '
-          f'2D + 3D {", ".join(f"{e:.1f}" for e in e1)} mm ({100 * np.mean(ok1):.0f} % ok)')
-    assert np.mean(e1) < e0 + 0.5 and min(ok1) >= ok0 - 0.05
+          f'2D + 3D {", ".join(f"{e:.1f}" for e in e1)} mm ({100 * np.mean(ok1):.0f} % ok); '
+          f'the 3D alone {", ".join(f"{e:.1f}" for e in det)} mm')
+    assert np.mean(e1) < e0 - 5.0 and np.mean(e1) < np.mean(det) - 5.0 and min(ok1) >= ok0 - 0.05

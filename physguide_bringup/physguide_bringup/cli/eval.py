@@ -19,6 +19,8 @@ def cmd_eval(args) -> int:
                                                                 ('smooth', args.smooth),
                                                                 ('smooth_root', args.smooth_root),
                                                                 ('window', args.window)) if v is not None})
+        if args.landmark_weight is not None:
+            base = replace(base, fusion=replace(base.fusion, weight=args.landmark_weight))
         base.validate()
     except ValueError as err:
         return error('physguide eval', str(err))
@@ -105,6 +107,9 @@ def add_arguments(sub) -> None:
     ev.add_argument('--min-keypoints', type=int, help='keypoints a detection needs to count (default 8)')
     ev.add_argument('--smooth', type=float, help='smoothing of joint angles, frames (default 2)')
     ev.add_argument('--smooth-root', type=float, help='smoothing of the root position, frames (default 8)')
+    ev.add_argument('--landmark-weight', type=float,
+                    help='share of the detector\'s 3D keypoints in the final pose of the rows that get them '
+                         '(0..1; 0: the encoder input only; default 0.6, the node\'s)')
     ev.add_argument('--cameras', default='users', choices=('users', 'tripod', 'handheld', 'elevated', 'low', 'classic'),
                     help='synthetic cameras: users\' cameras of every kind (portrait and landscape, 480p to 4K, '
                     '20 to 90 degrees), one kind of viewpoint, or classic (640x480, 45 to 75 degrees, 0.5 to 2 m '

@@ -21,8 +21,9 @@ tracker's service is back (it is probed every ``tracker_retry_s``); then trackin
 
 The detector's own 3D keypoints (``keypoints/world``, physguide_msgs/Keypoints3D: MediaPipe's
 world landmarks from ``keypoint_detector``) go into the encoder beside the 2D keypoints of the
-same stamp when ``world_keypoints`` is true and the models take them (the shipped ones do); a
-frame waits at most ``world_wait_s`` for its 3D once that topic has been seen, and a frame
+same stamp when ``world_keypoints`` is true and the models take them (the shipped ones do), and
+are blended into each final pose before tracking (``landmark_weight``: their share in each body
+keypoint relative to the hips, :mod:`physguide_perception.fusion`); a frame waits at most ``world_wait_s`` for its 3D once that topic has been seen, and a frame
 without them is estimated from 2D alone (a bag without the topic works as before).
 
 Keypoints are undistorted with the camera_info's distortion model (``plumb_bob``,
@@ -58,6 +59,8 @@ import queue
 import sys
 import threading
 import time
+
+from dataclasses import replace
 
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -242,6 +245,10 @@ class MotionEstimatorNode(CheckedParameters, Node):
                                                  integer_range=[IntegerRange(from_value=1, to_value=100000)], **ro))
         d('world_keypoints', True, ParameterDescriptor(
             description='use the detector\'s 3D keypoints (keypoints/world) in the encoder when they come', **ro))
+        d('landmark_weight', e.fusion.weight, ParameterDescriptor(
+            description='share of the detector\'s 3D keypoints in each body keypoint of the final pose (relative '
+                        'to the hips; the pose is moved there before tracking); 0: only the encoder sees them',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)], **ro))
         d('world_wait_s', 0.1, ParameterDescriptor(
             description='once keypoints/world has been seen, a frame waits this long for its 3D keypoints '
                         '(then it is estimated from 2D alone)', **ro))
@@ -257,6 +264,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
                                    max_gap=int(gp('max_gap')), smooth=float(gp('smooth')),
                                    smooth_root=float(gp('smooth_root')),
                                    min_frames=int(gp('min_frames')), min_keypoints=int(gp('min_keypoints')),
+                                   fusion=replace(e.fusion, weight=float(gp('landmark_weight'))),
                                    sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient')),
                                                          start=float(gp('start'))))
         self.cfg.validate()

@@ -1,0 +1,141 @@
+"""Fusing the detector's own 3D keypoints into the estimate (ROS-free; mujoco kinematics).
+
+A detector such as MediaPipe Pose gives, beside its 2D keypoints, metric hip-centred 3D
+keypoints in the camera's axes (``physguide_msgs/Keypoints3D``). The encoder takes them as an
+optional input, but learns little from them; their errors and the estimator's are largely
+independent (the detector's comes from one image and an average body, ours from a window of 2D
+keypoints through a learned motion prior), so a blend of the two is better than either.
+:func:`fuse_landmarks` blends them per body keypoint: for each frame with 3D keypoints the
+target of each of the 12 body keypoints (shoulders, elbows, wrists, hips, knees, ankles),
+relative to the midpoint of the hips, is
+
+    target = ours + weight * (detector - ours)        (camera axes)
+
+and the humanoid's pose is moved to it by a few Levenberg-Marquardt steps on its hinge angles
+and root orientation (site Jacobians of mujoco), joint ranges kept; the midpoint of the hips
+stays where the estimate put it (the detector's keypoints say nothing of where the body is).
+The estimator applies it to each final window before smoothing and tracking, so the tracker
+follows the fused motion and the output stays physically simulated. ``weight`` 0 turns it off;
+the default was chosen on the validation split (see the README, Evaluation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from physguide_physics.camera import Camera
+
+#: COCO-17 indices of the body keypoints that are fused (face keypoints are left to the estimate).
+BODY = list(range(5, 17))
+HIPS = (11, 12)
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """How the detector's 3D keypoints are blended into the estimate."""
+
+    weight: float = 0.6          #: share of the detector's 3D in each body keypoint's target (0: off, 1: theirs)
+    iterations: int = 3          #: Levenberg-Marquardt steps per frame
+    damping: float = 1e-3        #: least damping (m^2 per rad^2): keeps badly determined angles put
+    min_keypoints: int = 6       #: body keypoints with finite 3D a frame needs to be fused
+
+    def validate(self) -> None:
+        if not 0.0 <= self.weight <= 1.0:
+            raise ValueError(f'fusion weight must be within 0..1, got {self.weight}')
+        if self.iterations < 1 or self.damping <= 0:
+            raise ValueError('fusion needs iterations >= 1 and damping > 0')
+
+
+class LandmarkFusion:
+    """:func:`fuse_landmarks` with the mujoco model and buffers of one humanoid kept."""
+
+    def __init__(self, kinematics, config: FusionConfig = FusionConfig()):
+        import mujoco
+        config.validate()
+        self._mj = mujoco
+        self.cfg = config
+        self.model = kinematics.model
+        self.data = mujoco.MjData(self.model)
+        self.sites = np.asarray(kinematics.coco_sites)
+        m = self.model
+        self._jacp = np.zeros((3, m.nv))
+        limited = np.flatnonzero(m.jnt_limited.astype(bool) & (m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE))
+        self._lim_adr = m.jnt_qposadr[limited]
+        self._lim_range = m.jnt_range[limited]
+
+    def _sites(self, q):
+        d, mj = self.data, self._mj
+        d.qpos[:] = q
+        mj.mj_kinematics(self.model, d)
+        return d.site_xpos[self.sites].copy()
+
+    def _jacobians(self, keys):
+        mj, m, d = self._mj, self.model, self.data
+        mj.mj_comPos(m, d)
+        out = np.empty((len(keys), 3, m.nv))
+        for i, k in enumerate(keys):
+            mj.mj_jacSite(m, d, self._jacp, None, int(self.sites[k]))
+            out[i] = self._jacp
+        return out
+
+    def frame(self, q: np.ndarray, landmarks: np.ndarray, camera: Camera) -> np.ndarray:
+        """One pose (nq,) fused with one frame's 3D keypoints (17, 3 or 4; NaN: missing)."""
+        cfg = self.cfg
+        lm = np.asarray(landmarks, dtype=np.float64)[:, :3]
+        keys = [k for k in BODY if np.isfinite(lm[k]).all()]
+        if cfg.weight <= 0 or len(keys) < cfg.min_keypoints or not np.isfinite(lm[list(HIPS)]).all():
+            return np.array(q, dtype=np.float64, copy=True)
+        R = camera.rotation
+        q = np.array(q, dtype=np.float64, copy=True)
+        p = self._sites(q)
+        hip0 = 0.5 * (p[HIPS[0]] + p[HIPS[1]])
+        ours = (p - hip0) @ R.T                      # camera axes, hip-centred
+        theirs = lm - 0.5 * (lm[HIPS[0]] + lm[HIPS[1]])
+        target = (ours[keys] + cfg.weight * (theirs[keys] - ours[keys])) @ R   # back to world axes
+        nv = self.model.nv
+        lam = cfg.damping
+
+        def residual(qq):
+            p = self._sites(qq)
+            return ((p[keys] - 0.5 * (p[HIPS[0]] + p[HIPS[1]])) - target).reshape(-1)
+        r = residual(q)
+        cost = float(r @ r)
+        for _ in range(cfg.iterations):
+            J = self._jacobians(keys + list(HIPS))        # at q (the sites of residual(q) are current)
+            Jr = (J[:len(keys)] - 0.5 * (J[-2] + J[-1])[None]).reshape(-1, nv)
+            Jr[:, :3] = 0.0                               # the root's position: where the estimate put it
+            JtJ, Jtr = Jr.T @ Jr, Jr.T @ r
+            for _ in range(6):                            # Levenberg-Marquardt: a step must lower the cost
+                step = np.linalg.solve(JtJ + lam * np.eye(nv), -Jtr)
+                trial = q.copy()
+                self._mj.mj_integratePos(self.model, trial, step, 1.0)
+                trial[self._lim_adr] = np.clip(trial[self._lim_adr], self._lim_range[:, 0], self._lim_range[:, 1])
+                r_new = residual(trial)
+                if float(r_new @ r_new) < cost:
+                    q, r, cost = trial, r_new, float(r_new @ r_new)
+                    lam = max(lam / 3.0, cfg.damping)
+                    break
+                lam *= 10.0
+            else:
+                break
+            self._sites(q)                                # the data at q again for the Jacobians
+        p = self._sites(q)
+        q[:3] += hip0 - 0.5 * (p[HIPS[0]] + p[HIPS[1]])
+        return q
+
+    def __call__(self, qpos: np.ndarray, landmarks: np.ndarray | None, camera: Camera) -> np.ndarray:
+        """(N, nq) world qpos, (N, 17, 3 or 4) 3D keypoints or None -> (N, nq) fused."""
+        qpos = np.asarray(qpos, dtype=np.float64)
+        if landmarks is None or self.cfg.weight <= 0:
+            return qpos.copy()
+        return np.stack([self.frame(q, lm, camera) for q, lm in zip(qpos, landmarks)])
+
+
+def fuse_landmarks(qpos: np.ndarray, landmarks: np.ndarray | None, camera: Camera, kinematics,
+                   config: FusionConfig = FusionConfig()) -> np.ndarray:
+    """(N, nq) world qpos of a humanoid (``kinematics``: its :class:`~.motion.Kinematics`) and
+    (N, 17, 3 or 4) the detector's 3D keypoints (metres, camera axes, hip-centred; NaN: none in
+    that frame) -> (N, nq) the poses blended toward them (see the module docstring)."""
+    return LandmarkFusion(kinematics, config)(qpos, landmarks, camera)

@@ -1,0 +1,76 @@
+"""Blending the detector's 3D keypoints into a pose (physguide_perception.fusion; ROS-free, real
+mujoco kinematics of the sample walk's humanoid)."""
+
+import numpy as np
+import pytest
+
+from physguide_perception.fusion import BODY, HIPS, FusionConfig, LandmarkFusion, fuse_landmarks
+from physguide_perception.motion import Kinematics
+
+from walk_sample import load_sample_walk, load_sample_walk_qpos
+
+
+@pytest.fixture(scope='module')
+def walk():
+    _, _, cam, hum = load_sample_walk()
+    kin = Kinematics(hum)
+    return load_sample_walk_qpos(hum), cam, kin
+
+
+def _rel_cam(kin, cam, q):
+    """Body keypoints relative to the hips' midpoint, camera axes."""
+    _, coco = kin(np.atleast_2d(q))
+    rel = coco - 0.5 * (coco[:, HIPS[0]] + coco[:, HIPS[1]])[:, None]
+    return rel @ cam.rotation.T
+
+
+def _landmarks(rel):
+    return np.concatenate([rel, np.ones(rel.shape[:-1] + (1,))], axis=-1)
+
+
+def test_weight_one_moves_the_pose_onto_the_3d_keypoints(walk):
+    """The estimate is one pose of the walk, the 3D keypoints are those of a pose 20 frames later:
+    with weight 1 the fused pose's body keypoints land on them (relative to the hips), the hips'
+    midpoint stays where the estimate had it, and the hinges stay inside their ranges."""
+    q, cam, kin = walk
+    est, truth = q[10], q[30]
+    target = _rel_cam(kin, cam, truth)[0]
+    before = np.linalg.norm(_rel_cam(kin, cam, est)[0][BODY] - target[BODY], axis=-1).mean()
+    fused = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6)).frame(est, _landmarks(target), cam)
+    after = np.linalg.norm(_rel_cam(kin, cam, fused)[0][BODY] - target[BODY], axis=-1).mean()
+    print(f'body keypoints from the 3D ones: {1000 * before:.1f} mm before, {1000 * after:.1f} mm after')
+    assert before > 0.03 and after < 0.25 * before
+    _, c0 = kin(est[None])
+    _, c1 = kin(fused[None])
+    np.testing.assert_allclose(c1[0, list(HIPS)].mean(0), c0[0, list(HIPS)].mean(0), atol=1e-9)
+    m = kin.model
+    hinge = np.flatnonzero(m.jnt_limited.astype(bool) & (m.jnt_type == 3))
+    adr = m.jnt_qposadr[hinge]
+    assert np.all(fused[adr] >= m.jnt_range[hinge, 0] - 1e-9) and np.all(fused[adr] <= m.jnt_range[hinge, 1] + 1e-9)
+    assert np.isclose(np.linalg.norm(fused[3:7]), 1.0)
+
+
+def test_weight_half_lands_between_and_zero_or_missing_keeps_the_pose(walk):
+    q, cam, kin = walk
+    est, other = q[40:44], q[60:64]
+    ours, theirs = _rel_cam(kin, cam, est), _rel_cam(kin, cam, other)
+    lm = _landmarks(theirs)
+    lm[1] = np.nan                                     # a frame without 3D
+    lm[2, BODY[:7]] = np.nan                           # a frame with too few body keypoints
+    half = fuse_landmarks(est, lm, cam, kin, FusionConfig(weight=0.5, iterations=6))
+    np.testing.assert_array_equal(half[[1, 2]], est[[1, 2]])
+    got = _rel_cam(kin, cam, half)
+    for f in (0, 3):
+        mid = 0.5 * (ours[f] + theirs[f])
+        to_mid = np.linalg.norm(got[f][BODY] - mid[BODY], axis=-1).mean()
+        apart = np.linalg.norm(ours[f][BODY] - theirs[f][BODY], axis=-1).mean()
+        assert to_mid < 0.3 * 0.5 * apart, (f, to_mid, apart)
+    np.testing.assert_array_equal(fuse_landmarks(est, _landmarks(theirs), cam, kin, FusionConfig(weight=0.0)), est)
+    np.testing.assert_array_equal(fuse_landmarks(est, None, cam, kin), est)
+
+
+def test_fusion_config_is_checked():
+    with pytest.raises(ValueError):
+        FusionConfig(weight=1.5).validate()
+    with pytest.raises(ValueError):
+        FusionConfig(iterations=0).validate()
