@@ -12,8 +12,10 @@ relative to the midpoint of the hips, is
     target = ours + weight * (detector - ours)        (camera axes)
 
 and the humanoid's pose is moved to it by a few Levenberg-Marquardt steps on its hinge angles
-and root orientation (site Jacobians of mujoco), joint ranges kept; the midpoint of the hips
-stays where the estimate put it (the detector's keypoints say nothing of where the body is).
+and root orientation (site Jacobians of mujoco), joint ranges kept. The detector's keypoints
+say nothing of where the body is: the midpoint of the hips stays where the estimate put it
+across the floor, and the body's height is set so that the lower ankle keeps its height (a
+straightened leg lifts the body instead of pushing the foot through the floor).
 The estimator applies it to each final window before smoothing and tracking, so the tracker
 follows the fused motion and the output stays physically simulated. ``weight`` 0 turns it off;
 the default was chosen on the validation split (see the README, Evaluation).
@@ -30,6 +32,7 @@ from physguide_physics.camera import Camera
 #: COCO-17 indices of the body keypoints that are fused (face keypoints are left to the estimate).
 BODY = list(range(5, 17))
 HIPS = (11, 12)
+ANKLES = (15, 16)
 
 
 @dataclass(frozen=True)
@@ -40,6 +43,7 @@ class FusionConfig:
     iterations: int = 3          #: Levenberg-Marquardt steps per frame
     damping: float = 1e-3        #: least damping (m^2 per rad^2): keeps badly determined angles put
     min_keypoints: int = 6       #: body keypoints with finite 3D a frame needs to be fused
+    keep_ankle: bool = True      #: the lower ankle keeps its height (False: the hips' midpoint keeps its)
 
     def validate(self) -> None:
         if not 0.0 <= self.weight <= 1.0:
@@ -91,6 +95,7 @@ class LandmarkFusion:
         q = np.array(q, dtype=np.float64, copy=True)
         p = self._sites(q)
         hip0 = 0.5 * (p[HIPS[0]] + p[HIPS[1]])
+        ankle0 = min(p[ANKLES[0], 2], p[ANKLES[1], 2])
         ours = (p - hip0) @ R.T                      # camera axes, hip-centred
         theirs = lm - 0.5 * (lm[HIPS[0]] + lm[HIPS[1]])
         target = (ours[keys] + cfg.weight * (theirs[keys] - ours[keys])) @ R   # back to world axes
@@ -122,7 +127,12 @@ class LandmarkFusion:
                 break
             self._sites(q)                                # the data at q again for the Jacobians
         p = self._sites(q)
-        q[:3] += hip0 - 0.5 * (p[HIPS[0]] + p[HIPS[1]])
+        shift = hip0 - 0.5 * (p[HIPS[0]] + p[HIPS[1]])
+        # the lower ankle keeps its height: a straighter or bent leg moves the body, not the foot
+        # through the floor
+        if cfg.keep_ankle:
+            shift[2] = ankle0 - min(p[ANKLES[0], 2], p[ANKLES[1], 2])
+        q[:3] += shift
         return q
 
     def __call__(self, qpos: np.ndarray, landmarks: np.ndarray | None, camera: Camera) -> np.ndarray:

@@ -31,7 +31,8 @@ def _landmarks(rel):
 def test_weight_one_moves_the_pose_onto_the_3d_keypoints(walk):
     """The estimate is one pose of the walk, the 3D keypoints are those of a pose 20 frames later:
     with weight 1 the fused pose's body keypoints land on them (relative to the hips), the hips'
-    midpoint stays where the estimate had it, and the hinges stay inside their ranges."""
+    midpoint stays where the estimate had it across the floor, the lower ankle keeps its height,
+    and the hinges stay inside their ranges."""
     q, cam, kin = walk
     est, truth = q[10], q[30]
     target = _rel_cam(kin, cam, truth)[0]
@@ -42,7 +43,8 @@ def test_weight_one_moves_the_pose_onto_the_3d_keypoints(walk):
     assert before > 0.03 and after < 0.25 * before
     _, c0 = kin(est[None])
     _, c1 = kin(fused[None])
-    np.testing.assert_allclose(c1[0, list(HIPS)].mean(0), c0[0, list(HIPS)].mean(0), atol=1e-9)
+    np.testing.assert_allclose(c1[0, list(HIPS)].mean(0)[:2], c0[0, list(HIPS)].mean(0)[:2], atol=1e-9)
+    np.testing.assert_allclose(c1[0, [15, 16], 2].min(), c0[0, [15, 16], 2].min(), atol=1e-9)
     m = kin.model
     hinge = np.flatnonzero(m.jnt_limited.astype(bool) & (m.jnt_type == 3))
     adr = m.jnt_qposadr[hinge]

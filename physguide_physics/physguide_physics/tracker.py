@@ -63,7 +63,8 @@ class TrackerConfig:
     reseed_on_floor: bool = True      #: (re-)seed with the lowest point on the floor, not only out of it: a
                                       #: reference floating above the floor would drop the character and fail again
     reseed_blend: int = 15            #: after a re-seed the published output (TrackResult.output) glides from
-                                      #: where the failed character was to the re-seeded one over up to this
+                                      #: where the failed character was to the re-seeded one (never below the
+                                      #: floor: lifted where the blend would put a point under it) over up to this
                                       #: many frames, removing at most half
                                       #: the reference's motion per frame (at least 1 cm; 0: jump at once);
                                       #: a root more than 1 m away (the reference teleported) jumps at once
@@ -212,6 +213,13 @@ class Tracker:
         """Lowest z over the character's geoms (boxes, capsules, spheres)."""
         m, d = self.model, self.data
         return min(geom_lowest_z(m, d, g) for g in range(m.ngeom) if g != self.floor)
+
+    def _lowest_of(self, qpos: np.ndarray) -> float:
+        """Lowest z of the character's geoms at ``qpos`` (kinematics only; the simulation is left alone)."""
+        rm, rd = self.ref_model, self.ref_data
+        rd.qpos[:] = qpos
+        self._mj.mj_kinematics(rm, rd)
+        return min(geom_lowest_z(rm, rd, g) for g in range(rm.ngeom) if g != self.floor)
 
     def reset(self) -> None:
         """Forget the committed state: the next :meth:`simulate` starts at its first valid frame."""
@@ -471,6 +479,7 @@ class Tracker:
             if glide is not None:
                 if glide_i < glide[2]:
                     shown[k] = self._glided(d.qpos, glide, glide_i)
+                    shown[k, 2] += max(0.0, -self._lowest_of(shown[k]))   # the glide stays out of the floor
                     glide_i += 1
                 if glide_i >= glide[2]:
                     glide = None

@@ -141,3 +141,22 @@ def test_a_reseed_joins_the_motion_without_a_jump(standing):
     q = np.concatenate([p.output for p in parts])
     step = np.linalg.norm(np.diff(kin(q)[0], axis=0), axis=-1).mean(axis=1)
     assert float(np.max(step - ref_step)) <= ref_step.max()
+
+
+def test_the_glide_after_a_reseed_stays_out_of_the_floor(standing):
+    """A reference that drops 30 cm at once (its feet through the floor) fails the frame; the
+    character is re-seeded on the floor and the output glides from where it was, continuing the
+    reference's drop: that glide is lifted where it would put a point under the floor."""
+    from physguide_perception.motion import Kinematics
+    from physguide_physics.tracker import TrackerConfig
+    hum, _ = standing
+    kin = Kinematics(hum)
+    ref = np.tile(hum.rest_qpos(), (40, 1))
+    ref[20:, 2] -= 0.3
+    assert kin(ref, lowest=True)[2][25] < -0.2                        # the reference goes through the floor
+    res = Tracker(hum, TrackerConfig(reseed_blend=15)).simulate(ref, commit=0)
+    assert res.resets > 0
+    glided = np.flatnonzero(np.abs(res.output - res.qpos).max(axis=1) > 1e-9)
+    assert len(glided) > 0                                            # the output did glide
+    low = kin(res.output, lowest=True)[2]
+    assert low.min() > -0.01, low.min()
