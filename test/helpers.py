@@ -45,59 +45,53 @@ def run_python(code: str, timeout: float = 60.0, **kw) -> subprocess.CompletedPr
                           text=True, timeout=timeout, **kw)
 
 
-_WAIT_NODES = '''
+_WAIT_GRAPH = '''
 import sys, time, rclpy
 rclpy.init()
 node = rclpy.create_node('physguide_test_probe')
-want = set(sys.argv[1:])
+kind, args = sys.argv[1], sys.argv[2:]
+
+
+def missing():
+    if kind == 'nodes':                 # args: node names
+        seen = {n for n, _ in node.get_node_names_and_namespaces()}
+        return sorted(set(args) - seen)
+    who, topics = args[0], args[1:]     # args: a node, then topics it must subscribe to
+    return [t for t in topics if who not in {i.node_name for i in node.get_subscriptions_info_by_topic(t)}]
+
+
 deadline = time.monotonic() + 30
-seen = set()
+left = args
 while time.monotonic() < deadline:
     rclpy.spin_once(node, timeout_sec=0.1)
-    seen = {n for n, _ in node.get_node_names_and_namespaces()}
-    if want <= seen:
+    left = missing()
+    if not left:
         print('ok')
         break
 else:
-    print('missing', sorted(want - seen))
+    print('missing', left)
 node.destroy_node()
 rclpy.shutdown()
 '''
+
+
+def _wait_graph(kind: str, *args: str) -> subprocess.CompletedProcess:
+    """Poll the ROS graph from a separate probe process until ``kind`` ('nodes' or
+    'subscriptions') is satisfied; stdout says ``ok`` or what is missing after 30 s."""
+    return subprocess.run([sys.executable, '-c', _WAIT_GRAPH, kind, *args], capture_output=True,
+                          text=True, timeout=60)
 
 
 def wait_for_nodes(*names: str) -> None:
-    """Block until nodes with these names are visible on the ROS graph (a separate probe process)."""
-    res = subprocess.run([sys.executable, '-c', _WAIT_NODES, *names], capture_output=True,
-                         text=True, timeout=60)
+    """Block until nodes with these names are visible on the ROS graph."""
+    res = _wait_graph('nodes', *names)
     assert res.stdout.strip() == 'ok', f'nodes not seen: {res.stdout} {res.stderr[-2000:]}'
-
-
-_WAIT_SUBSCRIPTIONS = '''
-import sys, time, rclpy
-rclpy.init()
-node = rclpy.create_node('physguide_test_probe')
-who, topics = sys.argv[1], sys.argv[2:]
-deadline = time.monotonic() + 30
-missing = topics
-while time.monotonic() < deadline:
-    rclpy.spin_once(node, timeout_sec=0.1)
-    missing = [t for t in topics
-               if who not in {i.node_name for i in node.get_subscriptions_info_by_topic(t)}]
-    if not missing:
-        print('ok')
-        break
-else:
-    print('missing', missing)
-node.destroy_node()
-rclpy.shutdown()
-'''
 
 
 def wait_for_subscriptions(node: str, *topics: str) -> None:
     """Block until ``node`` subscribes to every one of ``topics`` (a recorder that subscribes once
-    it sees a publisher has to be listening before a test publishes; a separate probe process)."""
-    res = subprocess.run([sys.executable, '-c', _WAIT_SUBSCRIPTIONS, node, *topics], capture_output=True,
-                         text=True, timeout=60)
+    it sees a publisher has to be listening before a test publishes)."""
+    res = _wait_graph('subscriptions', node, *topics)
     assert res.stdout.strip() == 'ok', f'{node} does not subscribe: {res.stdout} {res.stderr[-2000:]}'
 
 
