@@ -23,8 +23,10 @@ The detector's own 3D keypoints (``keypoints/world``, physguide_msgs/Keypoints3D
 world landmarks from ``keypoint_detector``) go into the encoder beside the 2D keypoints of the
 same stamp when ``world_keypoints`` is true and the models take them (the shipped ones do), and
 are blended into each final pose before tracking (``landmark_weight``: their share in each body
-keypoint relative to the hips, :mod:`physguide_perception.fusion`); a frame waits at most ``world_wait_s`` for its 3D once that topic has been seen, and a frame
-without them is estimated from 2D alone (a bag without the topic works as before).
+keypoint relative to the hips, :mod:`physguide_perception.fusion`; models without a 3D input
+still get the blend); a frame waits at most ``world_wait_s`` for its 3D once that topic has been
+seen, and a frame without them is estimated from 2D alone (a bag without the topic works as
+before).
 
 Keypoints are undistorted with the camera_info's distortion model (``plumb_bob``,
 ``rational_polynomial`` or ``equidistant``; :mod:`physguide_perception.undistort`) before they
@@ -59,7 +61,6 @@ import queue
 import sys
 import threading
 import time
-
 from dataclasses import replace
 
 import numpy as np
@@ -244,7 +245,8 @@ class MotionEstimatorNode(CheckedParameters, Node):
                                                              'a frame beyond gets status dropped at once',
                                                  integer_range=[IntegerRange(from_value=1, to_value=100000)], **ro))
         d('world_keypoints', True, ParameterDescriptor(
-            description='use the detector\'s 3D keypoints (keypoints/world) in the encoder when they come', **ro))
+            description='use the detector\'s 3D keypoints (keypoints/world) when they come: in the encoder '
+                        '(models with a 3D input) and blended into the pose (landmark_weight)', **ro))
         d('landmark_weight', e.fusion.weight, ParameterDescriptor(
             description='share of the detector\'s 3D keypoints in each body keypoint of the final pose (relative '
                         'to the hips; the pose is moved there before tracking); 0: only the encoder sees them',
@@ -317,7 +319,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
         self._world_cv = threading.Condition()
         self.world_wait = float(gp('world_wait_s'))
         self.world_used = 0                                # frames estimated with 3D keypoints
-        if gp('world_keypoints') and self.models.landmark_dim:
+        if gp('world_keypoints') and (self.models.landmark_dim or self.cfg.fusion.weight > 0):
             self.create_subscription(Keypoints3D, 'keypoints/world', self._on_world, qos)
         self.create_subscription(PoseStamped, 'camera_pose', self._on_camera_pose, 10)
         self._kinematic = self.create_publisher(HumanMotion, 'motion/kinematic', 100)
