@@ -42,3 +42,32 @@ def test_demo_runs_the_whole_graph(tmp_path):
     png = cv2.imread(str(tmp_path / 'humanoid.png'))
     circles = (png[..., 2] > 200) & (png[..., 1] < 40) & (png[..., 0] < 40)   # the red contact circles
     assert circles.sum() > 100
+
+
+def test_the_reprojection_of_the_simulated_body_against_the_detections():
+    """demo._reprojection (the `physguide video` summary line): zero for keypoints that are the
+    body's own projection, the shift for shifted ones, the size ratio for a body drawn larger, and
+    NaN without confident eyes and ankles."""
+    from physguide_bringup.demo import _reprojection
+    from physguide_perception.motion import Kinematics, camera_pose_from_parameters
+    from physguide_physics.camera import Camera
+    from physguide_physics.humanoid import BodyDims, build_humanoid
+    hum = build_humanoid(BodyDims.standard(1.75))
+    _, coco = Kinematics(hum)(hum.rest_qpos()[None])
+    rot, _ = camera_pose_from_parameters(1.2)       # looking along world +x, at the body 4 m ahead
+    cam = Camera(width=640, height=480, fx=800.0, fy=800.0, cx=320.0, cy=240.0, rotation=rot,
+                 position=np.array([-4.0, 0.0, 1.2]))
+    uv, _ = cam.project(coco[0])
+    kp = np.column_stack([uv, np.ones(17)])
+    err, ratio = _reprojection(cam, coco[0], kp)
+    assert err < 1e-9 and abs(ratio - 1.0) < 1e-9
+    height = kp[[15, 16], 1].mean() - kp[[1, 2], 1].mean()
+    shifted = kp.copy()
+    shifted[:, 1] += 0.1 * height
+    assert abs(_reprojection(cam, coco[0], shifted)[0] - 0.1) < 1e-9
+    small = kp.copy()
+    small[:, :2] = kp[:, :2].mean(0) + 0.8 * (kp[:, :2] - kp[:, :2].mean(0))    # the person smaller in the image
+    assert abs(_reprojection(cam, coco[0], small)[1] - 1.25) < 1e-9
+    blind = kp.copy()
+    blind[15, 2] = 0.1
+    assert np.isnan(_reprojection(cam, coco[0], blind)[0])

@@ -133,7 +133,7 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0, frames=None
     # 1. overlay: input keypoints (blue) and the reprojected simulated skeleton (green)
     path = out / 'overlay.mp4'
     writer = None
-    sim_joints, lowest = {}, {}
+    sim_joints, lowest, reprojection = {}, {}, {}
     stamps = []
     for st, img in frames:
         if writer is None:
@@ -150,9 +150,12 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0, frames=None
                     cv2.line(img, (int(kp[a, 0]), int(kp[a, 1])), (int(kp[b, 0]), int(kp[b, 1])), (200, 120, 40),
                              thick, cv2.LINE_AA)
         if st in sim:
-            j, _, low = kin(sim[st][None], lowest=True)
+            j, coco, low = kin(sim[st][None], lowest=True)
             sim_joints[st], lowest[st] = j[0], low[0]
             now = next((c for s0, c in reversed(changes) if s0 <= st), changes[0][1] if changes else cam)
+            status = run['estimator'].get(st)
+            if kp is not None and status is not None and status.reason == 'ok':
+                reprojection[st] = _reprojection(now, coco[0], kp)
             uv, depth = now.project(j[0])
             for a, b in PARENTS_OF_SITES:
                 if depth[a] > 0.1 and depth[b] > 0.1:
@@ -251,7 +254,23 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0, frames=None
             'mean_error_mm': float(np.nanmean(err)) if has_gt and err else float('nan'),
             'lowest_mm': float(np.min(list(lowest.values())) * 1000) if lowest else float('nan'),
             'contact_lowest_mm': np.array([lowest[st] * 1000 for st in contact]),
+            'reprojection': np.array([v for v in reprojection.values() if np.isfinite(v[0])]).reshape(-1, 2),
             'frames_drawn': len(stamps)}
+
+
+def _reprojection(camera, coco: np.ndarray, keypoints: np.ndarray, min_confidence: float = 0.5):
+    """How far the simulated body's keypoint sites project from the detections of the same frame:
+    (median distance, height of the projected body between its eyes and ankles), both as shares of the
+    detected body's height in the image (eyes to ankles); NaN without confident eyes and ankles."""
+    uv, depth = camera.project(coco)
+    ok = (keypoints[:, 2] > min_confidence) & (depth > 0.1)
+    if not ok[[1, 2, 15, 16]].all():
+        return float('nan'), float('nan')
+    height = float(keypoints[[15, 16], 1].mean() - keypoints[[1, 2], 1].mean())
+    if height < 1.0:
+        return float('nan'), float('nan')
+    error = float(np.median(np.linalg.norm(uv[ok] - keypoints[ok, :2], axis=1))) / height
+    return error, float(uv[[15, 16], 1].mean() - uv[[1, 2], 1].mean()) / height
 
 
 def run_demo(out_dir: str | Path = 'build/demo', processes: bool = False, sample: str | Path | None = None,

@@ -12,7 +12,8 @@ It runs the real node graph, not a shortcut:
 3. from the recording: ``motion.bvh`` (the simulated human), ``overlay.mp4`` (the detections and
    the simulated skeleton on the real frames), ``humanoid.mp4`` / ``humanoid.png`` (the simulated
    humanoid, feet in contact circled) and ``contacts_and_error.png`` (foot heights, contacts,
-   tracking error), then a summary: frames in, frames out by status, speed, feet against the floor.
+   tracking error), then a summary: frames in, frames out by status, speed, feet against the
+   floor, and how far the simulated body projects from the detections.
 
 The camera: ``--camera-info`` (a ROS camera_info YAML) or ``--fov`` (a pinhole, default 60
 degrees across the width) for the intrinsics; ``--camera-pose`` (a YAML with ``height``,
@@ -264,6 +265,7 @@ def run_video(video: str | Path, out_dir: str | Path = 'build/video', *, height:
     end = next((float(ln.split('[')[2].split(']')[0]) for ln in graph_log.splitlines()
                 if '[bag_player]: finished' in ln), None)
     contact = drawn['contact_lowest_mm']
+    reproj = drawn['reprojection']
     _log('outputs:')
     for name, path in files.items():
         print(f'  {name:<24} {path}')
@@ -283,6 +285,10 @@ def run_video(video: str | Path, out_dir: str | Path = 'build/video', *, height:
           + (f'\n  feet against the floor in tracked frames with a foot in contact: lowest point of the body median '
              f'{np.median(contact):.1f} mm, 95 % within {np.percentile(np.abs(contact), 95):.1f} mm '
              f'({len(contact)} frames)' if len(contact) else '')
+          + (f'\n  simulated keypoints against the detections in tracked frames: median '
+             f'{100 * np.median(reproj[:, 0]):.1f} % of the body\'s height in the image (90 % within '
+             f'{100 * np.percentile(reproj[:, 0], 90):.1f} %), the body drawn {np.median(reproj[:, 1]):.2f} times '
+             f'the detected height ({len(reproj)} frames)' if len(reproj) else '')
           + f'\n  speed: {playing}{n_in / wall:.1f} frames/s over the whole graph run ({wall:.1f} s, start-up '
           f'included); every frame accounted for: '
           f'{"yes" if missing_detector == 0 and missing_estimator == 0 else "NO"}')
