@@ -20,7 +20,11 @@ degrees across the width) for the intrinsics; ``--camera-pose`` (a YAML with ``h
 ``pitch_deg``, ``roll_deg``, ``yaw_deg``, or OpenCV extrinsics ``rotation`` and ``translation``)
 for where it stands. Without ``--camera-pose`` the estimator finds the camera's height, pitch and
 roll from the person's feet over the first seconds; the floor is then the surface the person
-stands on.
+stands on. Without ``--camera-info`` or ``--fov`` the intrinsics are a guess, and so is the
+distance the estimate puts the person at: each final pose is then moved across the floor onto
+its detections (``motion_estimator.root_from_keypoints``; on the shared outdoor clip the
+simulated body's keypoints came to sit a median 13.6 % of its image height from the detections
+instead of 24.7 %); ``-p motion_estimator.root_from_keypoints=false`` turns it off.
 """
 
 from __future__ import annotations
@@ -207,6 +211,9 @@ def run_video(video: str | Path, out_dir: str | Path = 'build/video', *, height:
     for node in ('motion_estimator', 'physics_tracker'):
         overrides.update({f'{node}.{k}': v for k, v in who.items()})
     overrides.update({f'motion_estimator.{k}': v for k, v in pose_params.items()})
+    if camera is None and fov_deg is None:
+        # guessed intrinsics: the estimate's distance cannot be trusted, its image can (see the docstring)
+        overrides['motion_estimator.root_from_keypoints'] = True
     for key, value in params or []:
         overrides[key] = value
     cmd = [sys.executable, '-m', 'physguide_bringup.cli', 'run', '-c', str(config_file('video.yaml'))]

@@ -149,3 +149,39 @@ def fuse_landmarks(qpos: np.ndarray, landmarks: np.ndarray | None, camera: Camer
     (N, 17, 3 or 4) the detector's 3D keypoints (metres, camera axes, hip-centred; NaN: none in
     that frame) -> (N, nq) the poses blended toward them (see the module docstring)."""
     return LandmarkFusion(kinematics, config)(qpos, landmarks, camera)
+
+
+def fit_root_to_keypoints(qpos: np.ndarray, keypoints_norm: np.ndarray, camera: Camera, kinematics,
+                          min_keypoints: int = 8, max_shift: float = 1.5) -> np.ndarray:
+    """Each pose moved across the floor (world x and y; its height, and so its feet's, kept) to
+    where its COCO-17 sites project best onto the detections of its frame.
+
+    (N, nq) world qpos, (N, 17, 3) detections in normalized image coordinates with their weights
+    (0: unused; :func:`~.features.observation_features`) -> (N, nq). The shift solves the
+    weighted linear least squares of X + d_x = x (Z + d_z), Y + d_y = y (Z + d_z) over the sites
+    (camera frame, d the shift seen from the camera); frames with fewer than ``min_keypoints``
+    weighted keypoints are left as they are, and a shift is at most ``max_shift`` m.
+    """
+    q = np.array(qpos, dtype=np.float64, copy=True)
+    kp = np.asarray(keypoints_norm, dtype=np.float64)
+    R = camera.rotation
+    ex, ey = R[:, 0], R[:, 1]                      # world x and y seen in the camera frame
+    for f in range(len(q)):
+        w = kp[f, :, 2]
+        ok = w > 0
+        if ok.sum() < min_keypoints:
+            continue
+        _, coco = kinematics(q[f][None])
+        P = camera.to_camera(coco[0])[ok]
+        x, y, s = kp[f, ok, 0], kp[f, ok, 1], np.sqrt(w[ok])
+        A = np.concatenate([np.stack([ex[0] - x * ex[2], ey[0] - x * ey[2]], -1),
+                            np.stack([ex[1] - y * ex[2], ey[1] - y * ey[2]], -1)]) * np.concatenate([s, s])[:, None]
+        b = np.concatenate([x * P[:, 2] - P[:, 0], y * P[:, 2] - P[:, 1]]) * np.concatenate([s, s])
+        shift, *_ = np.linalg.lstsq(A, b, rcond=None)
+        norm = float(np.linalg.norm(shift))
+        if not np.isfinite(norm):
+            continue
+        if norm > max_shift:
+            shift *= max_shift / norm
+        q[f, :2] += shift
+    return q

@@ -32,7 +32,7 @@ from physguide_physics.camera import Camera
 
 from .diffusion import MotionScheduler
 from .features import VALID, observation_features
-from .fusion import FusionConfig, LandmarkFusion
+from .fusion import FusionConfig, LandmarkFusion, fit_root_to_keypoints
 from .keypoints import MIN_KEYPOINTS
 from .guidance import GRAD_DIM, condition, reprojection_gradient
 from .motion import SCALE, Kinematics, MotionCodec
@@ -178,6 +178,8 @@ class EstimatorConfig:
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)  #: blending of the detector's 3D keypoints
                               #: into each final window (:mod:`.fusion`; only where frames have them)
+    root_fit: bool = False    #: move each final pose across the floor to where it projects best onto its
+                              #: detections (:func:`.fusion.fit_root_to_keypoints`), before smoothing
 
     def validate(self) -> None:
         if self.stride < 1 or self.lookahead < 0 or self.window < 2:
@@ -330,6 +332,9 @@ class SlidingWindowEstimator:
         decoded = self.codec.decode(xd, self.camera)
         if lm is not None:          # the detector's 3D blended into the frames still open
             decoded[first_open:] = self.fusion(decoded[first_open:], lm[first_open:], self.camera)
+        if c.root_fit:
+            decoded[first_open:] = fit_root_to_keypoints(decoded[first_open:], kp_norm[first_open:], self.camera,
+                                                         self.kinematics, min_keypoints=c.min_keypoints)
         kin = joined(decoded)[first_open:]
         frames = []
         if c.physics:

@@ -4,7 +4,7 @@ mujoco kinematics of the sample walk's humanoid)."""
 import numpy as np
 import pytest
 
-from physguide_perception.fusion import BODY, HIPS, FusionConfig, LandmarkFusion, fuse_landmarks
+from physguide_perception.fusion import BODY, HIPS, FusionConfig, LandmarkFusion, fit_root_to_keypoints, fuse_landmarks
 from physguide_perception.motion import Kinematics
 
 from walk_sample import load_sample_walk, load_sample_walk_qpos
@@ -69,6 +69,26 @@ def test_weight_half_lands_between_and_zero_or_missing_keeps_the_pose(walk):
         assert to_mid < 0.3 * 0.5 * apart, (f, to_mid, apart)
     np.testing.assert_array_equal(fuse_landmarks(est, _landmarks(theirs), cam, kin, FusionConfig(weight=0.0)), est)
     np.testing.assert_array_equal(fuse_landmarks(est, None, cam, kin), est)
+
+
+def test_the_root_moves_across_the_floor_onto_the_detections(walk):
+    """Poses put 0.76 m off their true place across the floor come back onto it from exact
+    detections (their own projections), their height untouched; frames with too few keypoints
+    stay where they were."""
+    q, cam, kin = walk
+    true = q[:12]
+    _, coco = kin(true)
+    uv, _ = cam.project(coco.reshape(-1, 3))
+    kp = np.concatenate([cam.normalize(uv.reshape(len(true), 17, 2)), np.ones((len(true), 17, 1))], axis=-1)
+    kp[5, :10, 2] = 0.0                                # 7 keypoints left: too few
+    off = true.copy()
+    off[:, 0] += 0.7
+    off[:, 1] -= 0.3
+    fit = fit_root_to_keypoints(off, kp, cam, kin)
+    others = [f for f in range(len(true)) if f != 5]
+    np.testing.assert_allclose(fit[others, :3], true[others, :3], atol=1e-6)
+    np.testing.assert_array_equal(fit[5], off[5])
+    np.testing.assert_array_equal(fit[:, 2:], off[:, 2:])          # height, orientation and hinges kept
 
 
 def test_fusion_config_is_checked():

@@ -19,6 +19,8 @@ def cmd_eval(args) -> int:
                                                                 ('smooth', args.smooth),
                                                                 ('smooth_root', args.smooth_root),
                                                                 ('window', args.window)) if v is not None})
+        if args.root_fit:
+            base = replace(base, root_fit=True)
         if args.landmark_weight is not None:
             base = replace(base, fusion=replace(base.fusion, weight=args.landmark_weight))
         base.validate()
@@ -110,6 +112,9 @@ def add_arguments(sub) -> None:
     ev.add_argument('--landmark-weight', type=float,
                     help='share of the detector\'s 3D keypoints in the final pose of the rows that get them '
                          '(0..1; 0: the encoder input only; default 0.6, the node\'s)')
+    ev.add_argument('--root-fit', action='store_true',
+                    help='every row moves its final poses across the floor onto their detections '
+                         '(the node\'s root_from_keypoints)')
     ev.add_argument('--cameras', default='users', choices=('users', 'tripod', 'handheld', 'elevated', 'low', 'classic'),
                     help='synthetic cameras: users\' cameras of every kind (portrait and landscape, 480p to 4K, '
                     '20 to 90 degrees), one kind of viewpoint, or classic (640x480, 45 to 75 degrees, 0.5 to 2 m '

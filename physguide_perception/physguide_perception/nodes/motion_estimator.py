@@ -251,6 +251,9 @@ class MotionEstimatorNode(CheckedParameters, Node):
             description='share of the detector\'s 3D keypoints in each body keypoint of the final pose (relative '
                         'to the hips; the pose is moved there before tracking); 0: only the encoder sees them',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)], **ro))
+        d('root_from_keypoints', e.root_fit, ParameterDescriptor(
+            description='move each final pose across the floor (its height kept) to where it projects best onto '
+                        'its detections, before smoothing and tracking', **ro))
         d('world_wait_s', 0.1, ParameterDescriptor(
             description='once keypoints/world has been seen, a frame waits this long for its 3D keypoints '
                         '(then it is estimated from 2D alone)', **ro))
@@ -267,6 +270,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
                                    smooth_root=float(gp('smooth_root')),
                                    min_frames=int(gp('min_frames')), min_keypoints=int(gp('min_keypoints')),
                                    fusion=replace(e.fusion, weight=float(gp('landmark_weight'))),
+                                   root_fit=bool(gp('root_from_keypoints')),
                                    sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient')),
                                                          start=float(gp('start'))))
         self.cfg.validate()
