@@ -86,7 +86,7 @@ def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) ->
     rows.append(Row(f'physics-guided s={best_s} T=5 from the encoder mean, with the detector\'s 3D', from_mean,
                     three_d=True))
     rows.append(Row('encoder sample, with the detector\'s 3D', cfg(False, 0, 0), three_d=True))
-    rows.append(Row('encoder + tracking (post-processing), with the detector\'s 3D', cfg(True, 0, 0), three_d=True))
+    rows.append(Row('encoder sample + tracking (post), with the detector\'s 3D', cfg(True, 0, 0), three_d=True))
     mean_tracked = replace(base, physics=True, sampler=SamplerConfig(0, 0, sample=False))
     rows.append(Row('encoder mean + tracking (post), with the detector\'s 3D', mean_tracked, three_d=True))
     rows.append(Row('encoder mean (not a sample) + tracking (post-processing)', mean_tracked))
