@@ -19,7 +19,8 @@ from typing import Callable
 
 import yaml
 
-from physguide_physics.node_runtime import BUSY_FILE_ENV, STACK_DUMP_SIGNAL, ParameterError, create_node, read_busy
+from physguide_physics.node_runtime import (BUSY_FILE_ENV, STACK_DUMP_SIGNAL, TEARDOWN_WATCHDOG_S,
+                                            TEARDOWN_WATCHDOG_SIGNAL, ParameterError, create_node, read_busy)
 
 from .graph import GraphConfig
 from .registry import load_class, lookup
@@ -208,6 +209,9 @@ def run_processes(graph: GraphConfig, popen: Callable = subprocess.Popen) -> int
                     if rc is None or name in ended:
                         continue
                     ended.add(name)
+                    if rc == -_WATCHDOG:
+                        _log_watchdog(name)
+                        rc = 0
                     if rc != 0:
                         _log(f'node {name!r} ({graph.node(name).executable}) exited with code {rc}; '
                              'stopping the graph')
@@ -236,6 +240,17 @@ def run_processes(graph: GraphConfig, popen: Callable = subprocess.Popen) -> int
 STOP_TIMEOUT_S = 20.0
 
 
+#: A node process ended by its teardown watchdog (``node_runtime.TEARDOWN_WATCHDOG_S``) exits
+#: killed by this signal: it had stopped cleanly and done its own teardown (a recorder's bag is
+#: closed), and then hung in the middleware's; that is not a failure of the run.
+_WATCHDOG = int(getattr(signal, TEARDOWN_WATCHDOG_SIGNAL))
+
+
+def _log_watchdog(name: str) -> None:
+    _log(f'node {name!r} stopped cleanly, then hung in the middleware\'s teardown; its watchdog ended '
+         f'the process after {TEARDOWN_WATCHDOG_S} s (not counted as a failure)')
+
+
 def _stop_children(procs: dict, code: int, timeout: float = STOP_TIMEOUT_S) -> int:
     for proc in procs.values():
         if proc.poll() is None:
@@ -258,7 +273,9 @@ def _stop_children(procs: dict, code: int, timeout: float = STOP_TIMEOUT_S) -> i
                 proc.kill()
                 proc.wait()
             code = code or EXIT_NODE_FAILED
-        if proc.returncode not in (0, None) and code == EXIT_OK:
+        if proc.returncode == -_WATCHDOG:
+            _log_watchdog(name)
+        elif proc.returncode not in (0, None) and code == EXIT_OK:
             _log(f'node {name!r} exited with code {proc.returncode} while stopping')
             code = EXIT_NODE_FAILED
     return code

@@ -28,7 +28,19 @@ class ParameterError(ValueError):
 
 
 class CheckedParameters:
-    """Mixin for rclpy nodes: an int override is taken as a float where the default is a float."""
+    """Mixin for rclpy nodes: an int override is taken as a float where the default is a float;
+    and, in a node process of :func:`run_node`, the middleware's part of ``destroy_node`` runs
+    under the teardown watchdog (:data:`TEARDOWN_WATCHDOG_S`)."""
+
+    #: set by :func:`run_node` on the node it spins: seconds the middleware's teardown may take
+    teardown_watchdog_s: float | None = None
+
+    def destroy_node(self):
+        # reached through the subclasses' own destroy_node (their work done: a recorder's bag
+        # closed); what follows is rclpy's and the middleware's teardown alone
+        if self.teardown_watchdog_s:
+            _arm_teardown_watchdog(self.teardown_watchdog_s)
+        return super().destroy_node()
 
     def declare_parameter(self, name, value=None, descriptor=None, ignore_override=False):
         from rclpy.parameter import Parameter
@@ -158,6 +170,36 @@ def _stack_dump_on_request() -> None:
             pass
 
 
+#: Seconds a node process's middleware teardown (rclpy's node and context destruction, after the
+#: node's own teardown) may take after a clean stop before its watchdog ends the process. It takes
+#: well under a second; but a DDS layer can hang there for good (seen once: ``physics_tracker``
+#: stuck in rclpy's ``Node.destroy_node``, in the node handle's destruction, with the GIL held;
+#: ros2/rclpy#456 and ros2/rmw_cyclonedds#104 describe the same kind of hang).
+TEARDOWN_WATCHDOG_S = 8
+
+#: How a node process ended by that watchdog exits: killed by this signal (the graph runner tells
+#: it apart from a failure; nothing else in a node process uses it).
+TEARDOWN_WATCHDOG_SIGNAL = 'SIGALRM'
+
+
+def _arm_teardown_watchdog(seconds: float) -> None:
+    """End this process ``seconds`` from now if it is still alive, whatever it is doing.
+
+    A hang inside the middleware holds the GIL, so no Python code (no thread, no signal handler)
+    can run again: the kernel's alarm with the signal's default action (terminate) is what ends
+    it. Only for a node process after a clean stop (:func:`run_node` sets the node's
+    ``teardown_watchdog_s`` then), never in a process that runs more than one node."""
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        return
+    sig = getattr(signal, TEARDOWN_WATCHDOG_SIGNAL)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    signal.signal(sig, signal.SIG_DFL)
+    signal.alarm(max(1, int(round(seconds))))
+
+
 def _ignore_stop_signals() -> None:
     """SIGINT and SIGTERM ignored from now on (main thread only; elsewhere nothing changes)."""
     import signal
@@ -205,6 +247,8 @@ def run_node(node_cls, args=None, label: str | None = None, **node_kwargs) -> in
                 _ignore_stop_signals()
                 code = int(getattr(node, 'exit_code', 0) or 0)
                 executor.remove_node(node)
+                if code == 0:           # a failure stays a failure, even if its teardown hangs
+                    node.teardown_watchdog_s = TEARDOWN_WATCHDOG_S
                 node.destroy_node()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
