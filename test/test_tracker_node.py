@@ -44,14 +44,25 @@ bad.frame_stamps = req.frame_stamps[:3]
 bad.qpos_names = req.qpos_names
 bad.reference_qpos = req.reference_qpos[:10]
 rejected = call(bad)
+part = TrackMotion.Request()                  # the next 6 frames: 2 committed, only those simulated
+part.frame_stamps = [Time(sec=51, nanosec=i * 33_333_333) for i in range(6)]
+part.qpos_names = req.qpos_names
+part.reference_qpos = np.tile(hum.rest_qpos(), (6, 1)).ravel().tolist()
+part.commit_frames, part.simulate_frames = 2, 2
+part_ok = call(part)
+part.simulate_frames = 1                      # fewer than it commits
+part_bad = call(part)
 deadline = time.monotonic() + 10
-while time.monotonic() < deadline and min(len(v) for v in got.values()) < 5:   # all three topics
+while time.monotonic() < deadline and min(len(v) for v in got.values()) < 7:   # all three topics
     rclpy.spin_once(node, timeout_sec=0.1)
 print(json.dumps({
     'accepted': ok.accepted, 'success': list(ok.success), 'nq': len(ok.tracked_qpos) // n,
     'joints': len(ok.tracked_joint_positions), 'names': list(ok.joint_names), 'contacts': len(ok.contacts),
     'feet': [c.body_name for c in ok.contacts[-1].contacts if c.in_contact],
     'rejected': rejected.accepted, 'why': rejected.message,
+    'part': [part_ok.accepted, len(part_ok.tracked_qpos) // (7 + len(hum.hinges)), len(part_ok.success),
+             len(part_ok.contacts)],
+    'part_bad': [part_bad.accepted, part_bad.message],
     'js_stamps': [m.header.stamp.nanosec for m in got['joint_states']],
     'js_names': list(got['joint_states'][0].name) if got['joint_states'] else [],
     'status': [m.reason for m in got['tracking_status']], 'contact_msgs': len(got['contacts']),
@@ -76,7 +87,10 @@ def test_track_motion_from_another_process(tmp_path):
     assert out['nq'] == 7 + len(out['js_names']) and out['joints'] == 12 * 24 * 3 and len(out['names']) == 24
     assert out['contacts'] == 12 and {'left_ankle', 'right_ankle'} <= set(out['feet'])
     assert not out['rejected'] and 'reference_qpos has 10 values' in out['why']
-    assert out['js_stamps'] == [i * 33_333_333 for i in range(5)]       # the committed frames, in order
+    assert out['part'] == [True, 2, 2, 2]          # simulate_frames: the response holds those frames
+    assert not out['part_bad'][0] and 'simulate_frames 1 is outside' in out['part_bad'][1]
+    # the committed frames, in order (5, then 2 of the partly simulated request)
+    assert out['js_stamps'] == [i * 33_333_333 for i in range(5)] + [0, 33_333_333]
     assert out['js_names'][0] == 'left_hip_x'
-    assert out['status'] == ['ok'] * 5 and out['contact_msgs'] == 5
+    assert out['status'] == ['ok'] * 7 and out['contact_msgs'] == 7
     assert code == 0, err

@@ -60,9 +60,10 @@ class TrackOutcome:
 
 
 class TrackerBackend(Protocol):
-    def simulate(self, qpos: np.ndarray, commit: int, stamps: list) -> TrackOutcome:
+    def simulate(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None) -> TrackOutcome:
         """Simulate (N, nq) world qpos of the frames stamped ``stamps`` from the committed
-        state; commit (and publish) the first ``commit``."""
+        state; commit (and publish) the first ``commit``. ``frames``: simulate (and return) only
+        the first ``frames`` (the later ones shape the reference's velocities; default all N)."""
     def reset(self) -> None: ...
 
 
@@ -72,8 +73,9 @@ class LocalTracker:
     def __init__(self, tracker):
         self.tracker = tracker
 
-    def simulate(self, qpos: np.ndarray, commit: int, stamps: list | None = None) -> TrackOutcome:
-        res = self.tracker.simulate(qpos, commit=commit)
+    def simulate(self, qpos: np.ndarray, commit: int, stamps: list | None = None,
+                 frames: int | None = None) -> TrackOutcome:
+        res = self.tracker.simulate(qpos, commit=commit, frames=frames)
         return TrackOutcome(res.qpos, res.success, res.contacts, res.reasons)
 
     def reset(self) -> None:
@@ -338,7 +340,8 @@ class SlidingWindowEstimator:
         kin = joined(decoded)[first_open:]
         frames = []
         if c.physics:
-            res = self.tracker.simulate(kin, commit, stamps)
+            # only the committed frames are simulated; the open ones shape their reference's rates
+            res = self.tracker.simulate(kin, commit, stamps, frames=commit)
             for k in range(commit):
                 frames.append((res.qpos[k], kin[k], bool(res.success[k]),
                                res.contacts[k] if res.contacts else []))

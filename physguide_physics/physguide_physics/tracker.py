@@ -388,15 +388,22 @@ class Tracker:
         out[3:7] = _qmul(_qpow(q_off, w), q[3:7])
         return out
 
-    def simulate(self, reference: np.ndarray, commit: int = 0) -> TrackResult:
-        """Track (N, nq) reference frames from the committed state; commit the first ``commit``."""
+    def simulate(self, reference: np.ndarray, commit: int = 0, frames: int | None = None) -> TrackResult:
+        """Track (N, nq) reference frames from the committed state; commit the first ``commit``.
+
+        ``frames`` (default all N, at least ``commit``): simulate only the first ``frames``; the
+        later reference frames then only shape the reference's velocities and accelerations at
+        the end of the simulated ones, so those frames come out exactly as in a simulation of all
+        N (a commit needs only its committed frames). The result holds ``frames`` frames."""
         mj, m, d, cfg = self._mj, self.model, self.data, self.config
         ref = np.array(reference, dtype=np.float64, copy=True)
         if ref.ndim != 2 or ref.shape[1] != self.nq:
             raise ValueError(f'reference must be (N, {self.nq}), got {ref.shape}')
-        n = len(ref)
-        if not 0 <= commit <= n:
-            raise ValueError(f'commit must be within 0..{n}, got {commit}')
+        if not 0 <= commit <= len(ref):
+            raise ValueError(f'commit must be within 0..{len(ref)}, got {commit}')
+        n = len(ref) if frames is None else int(frames)
+        if frames is not None and not max(commit, 1) <= n <= len(ref):
+            raise ValueError(f'frames must be within {max(commit, 1)}..{len(ref)}, got {frames}')
         prev = None
         fresh = self._committed is None
         if fresh:
@@ -408,7 +415,7 @@ class Tracker:
         valid = self._valid(ref, prev)
         # hold the last valid reference over invalid frames
         last = prev if prev is not None else ref[np.argmax(valid)]
-        for k in range(n):
+        for k in range(len(ref)):
             if valid[k]:
                 last = ref[k]
             else:

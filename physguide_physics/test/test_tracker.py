@@ -83,6 +83,22 @@ def test_a_failed_frame_reports_the_error_that_failed_it(standing):
     assert all(res.error[i] < tr.config.fail_error for i in range(60) if res.success[i])
 
 
+def test_a_commit_that_simulates_only_its_committed_frames_gives_them_exactly(standing):
+    hum, _ = standing
+    ref = np.tile(hum.rest_qpos(), (40, 1))
+    ref[:, 7] = 0.4 * np.sin(np.linspace(0, 3, 40))          # the left leg swings sideways
+    full, part = Tracker(hum), Tracker(hum)
+    for k in range(0, 36, 2):                                # the estimator's rhythm: 4 sent, 2 committed
+        a = full.simulate(ref[k:k + 4], commit=2)
+        b = part.simulate(ref[k:k + 4], commit=2, frames=2)
+        assert len(b.qpos) == len(b.success) == len(b.contacts) == 2
+        np.testing.assert_array_equal(b.qpos, a.qpos[:2])
+        np.testing.assert_array_equal(b.output, a.output[:2])
+        assert b.reasons == a.reasons[:2]
+    with pytest.raises(ValueError, match='frames must be within 2..4'):
+        part.simulate(ref[:4], commit=2, frames=1)
+
+
 def test_resimulation_is_deterministic_and_commits(standing):
     hum, tr = standing
     tr._committed = None

@@ -138,17 +138,18 @@ class ServiceTracker:
             self.down = None
         return fut.result()
 
-    def simulate(self, qpos: np.ndarray, commit: int, stamps: list) -> TrackOutcome:
+    def simulate(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None) -> TrackOutcome:
         req = TrackMotion.Request()
         req.frame_stamps = list(stamps)
         req.qpos_names = self.names
         req.reference_qpos = np.asarray(qpos, dtype=np.float64).ravel().tolist()
         req.commit_frames = int(commit)
+        req.simulate_frames = int(frames or 0)
         req.frame_id = self.frame_id
         resp = self._call(self.client, req)
         if not resp.accepted:
             raise RuntimeError(f'track_motion rejected the window: {resp.message}')
-        n = len(stamps)
+        n = int(frames or len(stamps))
         return TrackOutcome(np.asarray(resp.tracked_qpos).reshape(n, -1), np.asarray(resp.success, bool),
                             list(resp.contacts))
 

@@ -1,8 +1,8 @@
 """physics_tracker: the MuJoCo character that follows reference motions, as a ROS 2 node.
 
-Service ``track_motion`` (physguide_msgs/TrackMotion): simulate the uncommitted window from
-the committed state; with ``commit_frames`` = k > 0 the first k frames are committed and
-published: ``joint_states`` (sensor_msgs/JointState, URDF joint names), ``contacts``
+Service ``track_motion`` (physguide_msgs/TrackMotion): simulate the uncommitted window (or its
+first ``simulate_frames``) from the committed state; with ``commit_frames`` = k > 0 the first k
+frames are committed and published: ``joint_states`` (sensor_msgs/JointState, URDF joint names), ``contacts``
 (physguide_msgs/ContactArray), ``tracking_status`` (physguide_msgs/TrackingStatus), ``markers``
 (visualization_msgs/MarkerArray), ``root_pose`` (geometry_msgs/PoseStamped, the pelvis in the
 world, which joint_states does not carry) and, when tf2_ros is importable, the world -> pelvis
@@ -120,11 +120,12 @@ class TrackerNode(CheckedParameters, Node):
         frame = req.frame_id or self.frame_id
         with self._lock:
             try:
-                res = self.tracker.simulate(ref, commit=int(req.commit_frames))
+                res = self.tracker.simulate(ref, commit=int(req.commit_frames),
+                                            frames=int(req.simulate_frames) or None)
             except ValueError as err:          # e.g. a window with no finite frame at all
                 resp.accepted, resp.message = False, str(err)
                 return resp
-            n = len(ref)
+            n = len(res.qpos)
             resp.accepted = True
             resp.message = 'ok'
             resp.tracked_qpos = res.qpos.ravel().tolist()
