@@ -136,17 +136,29 @@ class MotionCodec:
         if col != self.nq:
             raise MotionError(f'humanoid has {self.nq - 7} hinges, the codec expects {col - 7}')
         self.scale = humanoid.dims.height / REFERENCE_HEIGHT
+        # the bodies grouped by hinge layout, so that decode solves each layout for all at once:
+        # layout (axis indices) -> (body indices, qpos columns (B, k), signs, lo, hi (B, k))
+        groups: dict = {}
+        for b, (col, axes, lo, hi) in enumerate(self._bodies):
+            groups.setdefault(tuple(k for k, _ in axes), []).append(b)
+        self._layouts = []
+        for ks, bodies in groups.items():
+            cols = np.array([[self._bodies[b][0] + i for i in range(len(ks))] for b in bodies])
+            signs = np.array([[sg for _, sg in self._bodies[b][1]] for b in bodies])
+            lo = np.array([self._bodies[b][2] for b in bodies])
+            hi = np.array([self._bodies[b][3] for b in bodies])
+            self._layouts.append((list(ks), np.array(bodies), cols, signs, lo, hi))
 
     # -- qpos -> x --------------------------------------------------------------------------
     def local_rotations(self, qpos: np.ndarray) -> np.ndarray:
         """(N, nq) -> (N, 21, 3, 3) local rotation of each hinged body."""
         n = len(qpos)
         out = np.tile(np.eye(3), (n, len(HINGED_BODIES), 1, 1))
-        for b, (col, axes, _, _) in enumerate(self._bodies):
-            rot = np.tile(np.eye(3), (n, 1, 1))
-            for i, (k, sign) in enumerate(axes):
-                rot = rot @ _axis_rotation(k, sign * qpos[:, col + i])
-            out[:, b] = rot
+        for ks, bodies, cols, signs, _, _ in self._layouts:
+            rot = np.tile(np.eye(3), (n, len(bodies), 1, 1))
+            for i, k in enumerate(ks):
+                rot = rot @ _axis_rotation(k, signs[:, i] * qpos[:, cols[:, i]])
+            out[:, bodies] = rot
         return out
 
     def encode(self, qpos: np.ndarray, camera: Camera, scale: float | None = None) -> np.ndarray:
@@ -177,8 +189,8 @@ class MotionCodec:
         q[:, :3] = camera.to_world(pc)
         q[:, 3:7] = matrix_to_quat(camera.rotation.T @ sixd_to_matrix(x[:, ROOT_ROT]))
         local = sixd_to_matrix(x[:, LOCAL_ROT].reshape(n, len(HINGED_BODIES), 6))
-        for b, (col, axes, lo, hi) in enumerate(self._bodies):
-            q[:, col:col + len(axes)] = _hinge_angles(local[:, b], axes, lo, hi)
+        for ks, bodies, cols, signs, lo, hi in self._layouts:
+            q[:, cols] = _hinge_angles(local[:, bodies], ks, signs, lo, hi)
         return q
 
 
@@ -195,10 +207,9 @@ def _axis_rotation(k: int, angle: np.ndarray) -> np.ndarray:
     return out
 
 
-def _hinge_angles(rot: np.ndarray, axes: list, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) local rotations -> (N, len(axes)) hinge angles (intrinsic x-y-z, subsets)."""
-    ks = [k for k, _ in axes]
-    signs = np.array([s for _, s in axes])
+def _hinge_angles(rot: np.ndarray, ks: list, signs: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(N, B, 3, 3) local rotations of B bodies of one hinge layout ``ks`` (axis indices,
+    intrinsic x-y-z, subsets) -> (N, B, len(ks)) hinge angles; ``signs``, ``lo``, ``hi``: (B, len(ks))."""
     mid = 0.5 * (lo + hi)
 
     def joint(euler):            # euler angles -> hinge angles, the 2 pi turn nearest mid-range
@@ -209,15 +220,15 @@ def _hinge_angles(rot: np.ndarray, axes: list, lo: np.ndarray, hi: np.ndarray) -
         return np.sum(np.maximum(lo - j, 0) + np.maximum(j - hi, 0), axis=-1)
     r = rot
     if ks == [1]:                                      # pure y (knee, elbow, toes)
-        ang = joint(np.arctan2(r[:, 0, 2], r[:, 2, 2])[:, None])
+        ang = joint(np.arctan2(r[..., 0, 2], r[..., 2, 2])[..., None])
     elif ks == [0, 1]:                                 # x then y (wrist)
-        a = np.arctan2(-r[:, 1, 2], r[:, 2, 2])
-        b = np.arctan2(r[:, 0, 2], np.hypot(r[:, 1, 2], r[:, 2, 2]))
+        a = np.arctan2(-r[..., 1, 2], r[..., 2, 2])
+        b = np.arctan2(r[..., 0, 2], np.hypot(r[..., 1, 2], r[..., 2, 2]))
         ang = joint(np.stack([a, b], -1))
     elif ks == [0, 1, 2]:
-        b1 = np.arcsin(np.clip(r[:, 0, 2], -1.0, 1.0))
-        a1 = np.arctan2(-r[:, 1, 2], r[:, 2, 2])
-        g1 = np.arctan2(-r[:, 0, 1], r[:, 0, 0])
+        b1 = np.arcsin(np.clip(r[..., 0, 2], -1.0, 1.0))
+        a1 = np.arctan2(-r[..., 1, 2], r[..., 2, 2])
+        g1 = np.arctan2(-r[..., 0, 1], r[..., 0, 0])
         j1 = joint(np.stack([a1, b1, g1], -1))
         j2 = joint(np.stack([a1 + np.pi, np.pi - b1, g1 + np.pi], -1))
         v1, v2 = violation(j1), violation(j2)
@@ -225,11 +236,11 @@ def _hinge_angles(rot: np.ndarray, axes: list, lo: np.ndarray, hi: np.ndarray) -
         # both inside the ranges (possible where ranges span more than 180 degrees, e.g. the
         # shoulder): take the one nearer the previous frame's, so the servos never swing across
         both = (v1 < 1e-9) & (v2 < 1e-9)
-        for f in np.flatnonzero(both):
-            if f > 0:
-                prev = np.where(use2[f - 1], j2[f - 1], j1[f - 1])
-                use2[f] = np.abs(j2[f] - prev).sum() < np.abs(j1[f] - prev).sum()
-        ang = np.where(use2[:, None], j2, j1)
+        for f in np.flatnonzero(both[1:].any(axis=1)) + 1:
+            prev = np.where(use2[f - 1][:, None], j2[f - 1], j1[f - 1])
+            nearer2 = np.abs(j2[f] - prev).sum(axis=-1) < np.abs(j1[f] - prev).sum(axis=-1)
+            use2[f] = np.where(both[f], nearer2, use2[f])
+        ang = np.where(use2[..., None], j2, j1)
     else:
         raise MotionError(f'unsupported hinge layout {ks}')
     return np.clip(ang, lo, hi)
