@@ -147,6 +147,10 @@ class ResampledEstimator:
         self._reset()
         return out
 
+    def poll(self) -> list[InputResult]:
+        """Results that a commit simulated meanwhile completes (see SlidingWindowEstimator.poll)."""
+        return self._resolve(self.estimator.poll())
+
     def reset(self) -> None:
         self.estimator.reset()
         self._reset()

@@ -66,6 +66,30 @@ class TrackerBackend(Protocol):
         the first ``frames`` (the later ones shape the reference's velocities; default all N)."""
     def reset(self) -> None: ...
 
+    # optional: ``simulate_async(...)`` with simulate's arguments returns a :class:`PendingTrack`
+    # at once; the estimator then works on while a commit is simulated (see SlidingWindowEstimator)
+
+
+class PendingTrack(Protocol):
+    """A simulation under way: ``done()`` without waiting, ``result()`` waits (and raises what the
+    backend raises: TimeoutError, RuntimeError)."""
+
+    def done(self) -> bool: ...
+    def result(self) -> TrackOutcome: ...
+
+
+class DoneTrack:
+    """A :class:`PendingTrack` that is already done (a backend that simulates at once)."""
+
+    def __init__(self, outcome: TrackOutcome):
+        self.outcome = outcome
+
+    def done(self) -> bool:
+        return True
+
+    def result(self) -> TrackOutcome:
+        return self.outcome
+
 
 class LocalTracker:
     """:class:`TrackerBackend` on an in-process tracker."""
@@ -224,9 +248,11 @@ class SlidingWindowEstimator:
         self.camera = camera
         self.seed = seed
         self.rng = np.random.default_rng(seed)
+        self._ready: list[FinalFrame] = []  # final frames not yet handed out (a commit resolved meanwhile)
         self._reset_buffers()
 
     def _reset_buffers(self) -> None:
+        self._inflight = None               # the commit being simulated: (PendingTrack, its frames)
         self._stamps: list = []
         self._keypoints: list = []
         self._landmarks: list = []          # the detector's 3D keypoints per frame (17, 4), NaN: none
@@ -236,17 +262,31 @@ class SlidingWindowEstimator:
         self._gap = 0
 
     def reset(self) -> None:
-        """Forget the track (the tracker's committed state too)."""
+        """Forget the track (the tracker's committed state too). A commit under way is waited for
+        first; its frames come out of the next push, poll or flush."""
+        self._resolve_inflight()
         self._reset_buffers()
         if self.tracker is not None:
             self.tracker.reset()
 
     def abandon(self) -> list:
-        """Drop the pending frames (for example when the tracker cannot be reached); returns
-        their stamps so the caller can report them. The tracker's state is left alone."""
-        stamps = self._stamps[self._n_committed:]
+        """Drop the frames without a result yet: pending, committed but still being simulated, or
+        resolved and not handed out (for example when the tracker cannot be reached); returns their
+        stamps so the caller can report them. The tracker's state is left alone."""
+        stamps = [fr.stamp for fr in self._ready]
+        if self._inflight is not None:
+            stamps += self._inflight[1]['stamps']
+        stamps += self._stamps[self._n_committed:]
+        self._ready = []
         self._reset_buffers()
         return stamps
+
+    def poll(self) -> list[FinalFrame]:
+        """The frames of a commit that has been simulated meanwhile (without waiting); [] when
+        none. A caller that streams calls it when the backend says a simulation is done."""
+        if self._inflight is not None and self._inflight[0].done():
+            self._resolve_inflight()
+        return self._take_ready()
 
     def set_camera(self, camera: Camera) -> None:
         self.camera = camera
@@ -266,7 +306,7 @@ class SlidingWindowEstimator:
         feats, _ = observation_features(kp[None], self.camera, self.body_scale,
                                         min_keypoints=self.cfg.min_keypoints)
         usable = bool(feats[0, VALID] > 0)
-        out: list[FinalFrame] = []
+        out: list[FinalFrame] = self.poll()          # a commit simulated meanwhile comes first
         if not usable:
             self._gap += 1
             if self._gap > self.cfg.max_gap:
@@ -274,8 +314,10 @@ class SlidingWindowEstimator:
                 # no_person (those not already committed), and start afresh
                 tail = min(self._gap - 1, self.pending)
                 if self.pending - tail > 0:
-                    out += self._estimate(commit=self.pending - tail)
+                    out += self._estimate(commit=self.pending - tail, wait=True)
                 gone = self._stamps[len(self._stamps) - tail:] if tail else []
+                self._resolve_inflight()
+                out += self._take_ready()
                 out += [FinalFrame(st, None, None, False, 'no_person') for st in gone]
                 self.reset()
                 out.append(FinalFrame(stamp, None, None, False, 'no_person'))
@@ -296,14 +338,45 @@ class SlidingWindowEstimator:
         return out
 
     def flush(self) -> list[FinalFrame]:
-        """Commit every pending frame (end of stream, or the person left); then start afresh."""
-        out = []
-        if self.pending > 0:
-            out = self._estimate(commit=self.pending)
+        """Commit every pending frame (end of stream, or the person left), waiting for the
+        simulation; then start afresh."""
+        out = self._estimate(commit=self.pending, wait=True) if self.pending > 0 else []
         self.reset()
+        return out + self._take_ready()
+
+    def _take_ready(self) -> list[FinalFrame]:
+        out, self._ready = self._ready, []
         return out
 
-    def _estimate(self, commit: int) -> list[FinalFrame]:
+    def _resolve_inflight(self) -> None:
+        """Wait for the commit under way (if any) and make its final frames (into ``_ready``). A
+        backend failure propagates and leaves the commit's frames for :meth:`abandon`."""
+        if self._inflight is None:
+            return
+        pending, rec = self._inflight
+        res = pending.result()
+        self._inflight = None
+        self._finish_commit(rec, res)
+
+    def _finish_commit(self, rec: dict, res: TrackOutcome | None) -> None:
+        """Final frames of a commit from its simulation (``res``; None: the kinematic poses)."""
+        for k, (stamp, qk, detected) in enumerate(zip(rec['stamps'], rec['kin'], rec['detected'])):
+            if res is None:
+                q, ok, contacts = qk, True, []
+            else:
+                q, ok, contacts = res.qpos[k], bool(res.success[k]), (res.contacts[k] if res.contacts else [])
+            status = 'ok' if ok else 'tracking_failed'
+            if ok and not detected:
+                status = 'interpolated'
+            self._ready.append(FinalFrame(stamp, q, qk, ok, status, contacts))
+            self._committed_qpos.append(q)
+        self._committed_qpos = self._committed_qpos[-self.cfg.window:]
+
+    def _estimate(self, commit: int, wait: bool = False) -> list[FinalFrame]:
+        """Estimate the window, then commit its ``commit`` oldest pending frames. With a backend
+        that simulates asynchronously the commit's simulation runs on while the caller goes on
+        (``wait``: not), and its frames come out later (of poll, push or flush); returns the final
+        frames that are ready now, oldest first."""
         c = self.cfg
         n = len(self._stamps)
         start = max(0, n - c.window)
@@ -312,7 +385,6 @@ class SlidingWindowEstimator:
         lm = lm if np.isfinite(lm[:, 0, 0]).any() else None
         feats, kp_norm = observation_features(kp, self.camera, self.body_scale, min_keypoints=c.min_keypoints)
         first_open = self._n_committed - start          # window index of the first pending frame
-        history = np.array(self._committed_qpos[len(self._committed_qpos) - first_open:]) if first_open else None
 
         stamps = self._stamps[self._n_committed:]
 
@@ -324,8 +396,10 @@ class SlidingWindowEstimator:
             return smooth_motion(q, c.smooth, c.smooth_root)
 
         def track(qpos):
+            self._resolve_inflight()        # the tracked history includes the commit under way
             res = self.tracker.simulate(qpos[first_open:], 0, stamps)
             if first_open:
+                history = np.array(self._committed_qpos[len(self._committed_qpos) - first_open:])
                 return TrackOutcome(np.concatenate([history, res.qpos]),
                                     np.concatenate([np.ones(first_open, bool), res.success]))
             return res
@@ -338,25 +412,19 @@ class SlidingWindowEstimator:
             decoded[first_open:] = fit_root_to_keypoints(decoded[first_open:], kp_norm[first_open:], self.camera,
                                                          self.kinematics, min_keypoints=c.min_keypoints)
         kin = joined(decoded)[first_open:]
-        frames = []
-        if c.physics:
+        rec = {'stamps': list(stamps[:commit]), 'kin': [kin[k] for k in range(commit)],
+               'detected': [bool(feats[first_open + k, VALID] > 0) for k in range(commit)]}
+        self._resolve_inflight()            # the commits' frames come out in order
+        if not c.physics:
+            self._finish_commit(rec, None)
+        elif wait or not hasattr(self.tracker, 'simulate_async'):
             # only the committed frames are simulated; the open ones shape their reference's rates
-            res = self.tracker.simulate(kin, commit, stamps, frames=commit)
-            for k in range(commit):
-                frames.append((res.qpos[k], kin[k], bool(res.success[k]),
-                               res.contacts[k] if res.contacts else []))
+            self._finish_commit(rec, self.tracker.simulate(kin, commit, stamps, frames=commit))
         else:
-            frames = [(kin[k], kin[k], True, []) for k in range(commit)]
-        out = []
-        for k, (q, qk, ok, contacts) in enumerate(frames):
-            i = self._n_committed + k
-            detected = bool(feats[i - start, VALID] > 0)
-            status = 'ok' if ok else 'tracking_failed'
-            if ok and not detected:
-                status = 'interpolated'
-            out.append(FinalFrame(self._stamps[i], q, qk, ok, status, contacts))
-            self._committed_qpos.append(q)
-            self._committed_kin.append(qk)
+            self._inflight = (self.tracker.simulate_async(kin, commit, stamps, frames=commit), rec)
+            if self._inflight[0].done():
+                self._resolve_inflight()
+        self._committed_kin += rec['kin']
         self._n_committed += commit
         # keep only what the next window can see
         keep = c.window
@@ -365,6 +433,5 @@ class SlidingWindowEstimator:
             drop = min(drop, self._n_committed)
             del self._stamps[:drop], self._keypoints[:drop], self._landmarks[:drop]
             self._n_committed -= drop
-        self._committed_qpos = self._committed_qpos[-keep:]
         self._committed_kin = self._committed_kin[-keep:]
-        return out
+        return self._take_ready()

@@ -4,7 +4,8 @@ Subscribes ``keypoints`` (physguide_msgs/Keypoints2D, COCO-17) and ``camera_info
 (sensor_msgs/CameraInfo); runs the streaming estimator (:mod:`physguide_perception.sampling`)
 with the shipped ONNX models; each guided denoising step and each commit is a call of the
 ``track_motion`` service of ``physics_tracker``, which publishes the committed frames
-(``joint_states``, ``contacts``, ...). Publishes ``motion/kinematic``
+(``joint_states``, ``contacts``, ...); a commit is simulated while the estimator works on the next
+frames (the tracker answers in order). Publishes ``motion/kinematic``
 (physguide_msgs/HumanMotion, the denoised kinematic pose of each final frame) and
 ``motion/status`` (physguide_msgs/TrackingStatus): one per input frame, with reason ``ok``,
 ``interpolated`` (no usable detection, filled in from its neighbours), ``tracking_failed``,
@@ -97,48 +98,68 @@ FLOOR_TRIES = 4
 class ServiceTracker:
     """Tracker backend over the ``track_motion`` service (called from the worker thread).
 
+    A commit is sent with :meth:`simulate_async`: the worker goes on with the next frames while
+    the tracker simulates it, and ``notify()`` (from the executor's thread) says when the answer
+    is there. The tracker answers its calls in order, so a guided step sent later simulates from
+    the state after the commit.
+
     After a failed call the tracker counts as down: calls fail at once (no waiting) until the
     service is there again and ``retry_s`` has passed since the last failure, when one call tries
     it again with the full timeout."""
 
-    def __init__(self, node, qpos_names: list[str], timeout_s: float, frame_id: str, retry_s: float = 1.0):
+    def __init__(self, node, qpos_names: list[str], timeout_s: float, frame_id: str, retry_s: float = 1.0,
+                 notify=None):
         self.node = node
         self.names = qpos_names
         self.timeout = timeout_s
         self.retry = retry_s
         self.frame_id = frame_id
+        self.notify = notify
         self.client = node.create_client(TrackMotion, 'track_motion')
         self.reset_client = node.create_client(Trigger, 'reset')
         self.down: str | None = None          # why the last call failed; None while the tracker answers
         self._failed_at = 0.0
 
-    def _call(self, client, req):
+    def _failed(self, err: TimeoutError) -> TimeoutError:
+        if self.down is None:
+            self.node.get_logger().error(f'tracker down: {err}; frames get tracker_unavailable at once '
+                                         f'until it is back')
+        self.down, self._failed_at = str(err), time.monotonic()
+        return err
+
+    def _send(self, client, req, notify=None):
+        """Send a request (the tracker must be up); returns (future, answered event)."""
         if self.down is not None:
             if not client.service_is_ready():
                 raise TimeoutError(f'{self.down} (service {client.srv_name} still not available)')
             if time.monotonic() - self._failed_at < self.retry:
                 raise TimeoutError(f'{self.down} (retrying every {self.retry:g} s)')
-        try:
-            if not client.wait_for_service(timeout_sec=self.timeout if self.down is None else 0.0):
-                raise TimeoutError(f'service {client.srv_name} is not available')
-            done = threading.Event()
-            fut = client.call_async(req)
-            fut.add_done_callback(lambda _f: done.set())
-            if not done.wait(self.timeout):
-                client.remove_pending_request(fut)
-                raise TimeoutError(f'service {client.srv_name} did not answer within {self.timeout:.1f} s')
-        except TimeoutError as err:
-            if self.down is None:
-                self.node.get_logger().error(f'tracker down: {err}; frames get tracker_unavailable at once '
-                                             f'until it is back')
-            self.down, self._failed_at = str(err), time.monotonic()
-            raise
+        if not client.wait_for_service(timeout_sec=self.timeout if self.down is None else 0.0):
+            raise self._failed(TimeoutError(f'service {client.srv_name} is not available'))
+        done = threading.Event()
+        fut = client.call_async(req)
+
+        def answered(_f):
+            done.set()
+            if notify is not None:
+                notify()
+        fut.add_done_callback(answered)
+        return fut, done
+
+    def _wait(self, client, fut, done):
+        """The answer to a request sent with _send, waiting at most the timeout from now."""
+        if not done.wait(self.timeout):
+            client.remove_pending_request(fut)
+            raise self._failed(TimeoutError(f'service {client.srv_name} did not answer within {self.timeout:.1f} s'))
         if self.down is not None:
             self.node.get_logger().info('tracker back: tracking resumes')
             self.down = None
         return fut.result()
 
-    def simulate(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None) -> TrackOutcome:
+    def _call(self, client, req):
+        return self._wait(client, *self._send(client, req))
+
+    def _request(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None):
         req = TrackMotion.Request()
         req.frame_stamps = list(stamps)
         req.qpos_names = self.names
@@ -146,12 +167,22 @@ class ServiceTracker:
         req.commit_frames = int(commit)
         req.simulate_frames = int(frames or 0)
         req.frame_id = self.frame_id
-        resp = self._call(self.client, req)
+        return req
+
+    @staticmethod
+    def _outcome(resp, n: int) -> TrackOutcome:
         if not resp.accepted:
             raise RuntimeError(f'track_motion rejected the window: {resp.message}')
-        n = int(frames or len(stamps))
         return TrackOutcome(np.asarray(resp.tracked_qpos).reshape(n, -1), np.asarray(resp.success, bool),
                             list(resp.contacts))
+
+    def simulate(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None) -> TrackOutcome:
+        resp = self._call(self.client, self._request(qpos, commit, stamps, frames))
+        return self._outcome(resp, int(frames or len(stamps)))
+
+    def simulate_async(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None):
+        fut, done = self._send(self.client, self._request(qpos, commit, stamps, frames), self.notify)
+        return _ServiceCall(self, fut, done, int(frames or len(stamps)))
 
     def reset(self) -> None:
         try:
@@ -298,8 +329,10 @@ class MotionEstimatorNode(CheckedParameters, Node):
         self._camera_from = None             # stamp of the first frame the next camera pose applies to
         self.frame_id = gp('frame_id')
         self.flush_after = float(gp('flush_after_s'))
+        # a commit's answer wakes the worker, which hands its frames out (the worker goes on meanwhile)
         self.backend = ServiceTracker(self, self.humanoid.qpos_names(), float(gp('track_timeout_s')),
-                                      self.frame_id, float(gp('tracker_retry_s'))) if self.cfg.physics else None
+                                      self.frame_id, float(gp('tracker_retry_s')),
+                                      notify=lambda: self._queue.put(('poll', None))) if self.cfg.physics else None
         self.seed = int(gp('seed'))
         self.rate = float(gp('rate'))
         self.estimator = None
@@ -466,7 +499,10 @@ class MotionEstimatorNode(CheckedParameters, Node):
                 return
 
     def _handle(self, kind: str, item) -> None:
-        if kind == 'camera':
+        if kind == 'poll':                   # a commit simulated meanwhile: its frames out
+            if self.estimator is not None:
+                self._guarded(lambda: self._emit(self.estimator.poll()))
+        elif kind == 'camera':
             self._camera_info = item
             self._set_camera(item)
         elif kind == 'pose':
@@ -708,6 +744,19 @@ class MotionEstimatorNode(CheckedParameters, Node):
         p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z = (float(v) for v in qpos[3:7])
         msg.body_scale = float(self.humanoid.dims.height / 1.75)
         return msg
+
+
+class _ServiceCall:
+    """A ``track_motion`` call under way (a :class:`~physguide_perception.sampling.PendingTrack`)."""
+
+    def __init__(self, tracker: ServiceTracker, fut, done: threading.Event, n: int):
+        self.tracker, self.fut, self.event, self.n = tracker, fut, done, n
+
+    def done(self) -> bool:
+        return self.event.is_set()
+
+    def result(self) -> TrackOutcome:
+        return self.tracker._outcome(self.tracker._wait(self.tracker.client, self.fut, self.event), self.n)
 
 
 def _time_of(ns: int):
