@@ -396,8 +396,14 @@ class SlidingWindowEstimator:
             return smooth_motion(q, c.smooth, c.smooth_root)
 
         def track(qpos):
-            self._resolve_inflight()        # the tracked history includes the commit under way
-            res = self.tracker.simulate(qpos[first_open:], 0, stamps)
+            if self._inflight is not None:
+                # sent now, simulated after the commit under way (the backend answers in order);
+                # the tracked history includes that commit
+                pending = self.tracker.simulate_async(qpos[first_open:], 0, stamps)
+                self._resolve_inflight()
+                res = pending.result()
+            else:
+                res = self.tracker.simulate(qpos[first_open:], 0, stamps)
             if first_open:
                 history = np.array(self._committed_qpos[len(self._committed_qpos) - first_open:])
                 return TrackOutcome(np.concatenate([history, res.qpos]),

@@ -178,6 +178,23 @@ def geom_lowest_z(model, data, geom: int) -> float:
     return z - float(size[0])
 
 
+def geoms_lowest_z(model, data, geoms: np.ndarray) -> float:
+    """Lowest z over the box, capsule and sphere ``geoms`` (indices) in the current kinematics of
+    ``data``: :func:`geom_lowest_z` for all of them at once."""
+    import mujoco
+    geoms = np.asarray(geoms)
+    r2 = np.abs(data.geom_xmat[geoms][:, 6:9])          # the rotation's third row, per geom
+    size = model.geom_size[geoms]
+    kind = model.geom_type[geoms]
+    z = data.geom_xpos[geoms][:, 2]
+    low = z - size[:, 0]                                  # spheres
+    cap = kind == mujoco.mjtGeom.mjGEOM_CAPSULE
+    low[cap] = z[cap] - r2[cap, 2] * size[cap, 1] - size[cap, 0]
+    for i in np.flatnonzero(kind == mujoco.mjtGeom.mjGEOM_BOX):   # few (the feet): geom_lowest_z's product
+        low[i] = z[i] - r2[i] @ size[i]
+    return float(low.min())
+
+
 def _left(name: str) -> str:
     return name.replace('right_', 'left_')
 

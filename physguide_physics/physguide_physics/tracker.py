@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 
-from .humanoid import CONTACT_BODIES, Humanoid, geom_lowest_z
+from .humanoid import CONTACT_BODIES, Humanoid, geoms_lowest_z
 from .skeleton import JOINTS
 
 G = 9.81
@@ -155,6 +155,7 @@ class Tracker:
         self.foot_bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b)
                             for b in ('left_ankle', 'right_ankle', 'left_foot', 'right_foot')]
         self.floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, 'floor')
+        self._body_geoms = np.array([g for g in range(m.ngeom) if g != self.floor])
         self.friction = float(m.geom_friction[self.floor][0])
         self.torque_limit = np.asarray(humanoid.ctrl_limit)
         self.kv = self._tune_servos()
@@ -211,15 +212,14 @@ class Tracker:
 
     def _lowest_point(self) -> float:
         """Lowest z over the character's geoms (boxes, capsules, spheres)."""
-        m, d = self.model, self.data
-        return min(geom_lowest_z(m, d, g) for g in range(m.ngeom) if g != self.floor)
+        return geoms_lowest_z(self.model, self.data, self._body_geoms)
 
     def _lowest_of(self, qpos: np.ndarray) -> float:
         """Lowest z of the character's geoms at ``qpos`` (kinematics only; the simulation is left alone)."""
-        rm, rd = self.ref_model, self.ref_data
+        rd = self.ref_data
         rd.qpos[:] = qpos
-        self._mj.mj_kinematics(rm, rd)
-        return min(geom_lowest_z(rm, rd, g) for g in range(rm.ngeom) if g != self.floor)
+        self._mj.mj_kinematics(self.ref_model, rd)
+        return geoms_lowest_z(self.ref_model, rd, self._body_geoms)
 
     def reset(self) -> None:
         """Forget the committed state: the next :meth:`simulate` starts at its first valid frame."""

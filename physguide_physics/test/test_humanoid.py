@@ -125,3 +125,24 @@ def test_keypoint_sites_sit_where_detectors_put_the_keypoints():
     name = lambda m, i: mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, i)
     assert [name(old, i) for i in old_ids][11:13] == ['site_left_hip', 'site_right_hip']
     assert [name(model, i) for i in ids][11:13] == ['kp_left_hip', 'kp_right_hip']
+
+
+def test_the_lowest_point_of_all_geoms_at_once_is_the_lowest_of_each():
+    import mujoco
+    from physguide_physics.humanoid import geom_lowest_z, geoms_lowest_z
+    hum = build_humanoid(BodyDims.standard(1.7))
+    m = hum.model()
+    d = mujoco.MjData(m)
+    floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, 'floor')
+    geoms = np.array([g for g in range(m.ngeom) if g != floor])
+    kinds = set(int(k) for k in m.geom_type[geoms])
+    assert {int(mujoco.mjtGeom.mjGEOM_BOX), int(mujoco.mjtGeom.mjGEOM_CAPSULE)} <= kinds
+    rng = np.random.default_rng(0)
+    for _ in range(200):                     # random poses, tumbled and lifted
+        d.qpos[:] = hum.rest_qpos()
+        d.qpos[7:] += 0.8 * rng.standard_normal(m.nq - 7)
+        q = rng.standard_normal(4)
+        d.qpos[3:7] = q / np.linalg.norm(q)
+        d.qpos[2] = rng.uniform(0.0, 2.0)
+        mujoco.mj_kinematics(m, d)
+        assert geoms_lowest_z(m, d, geoms) == min(geom_lowest_z(m, d, g) for g in geoms)

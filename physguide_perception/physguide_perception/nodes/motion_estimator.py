@@ -181,7 +181,9 @@ class ServiceTracker:
         return self._outcome(resp, int(frames or len(stamps)))
 
     def simulate_async(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None):
-        fut, done = self._send(self.client, self._request(qpos, commit, stamps, frames), self.notify)
+        # a commit's answer wakes the worker (a guided step's is waited for)
+        fut, done = self._send(self.client, self._request(qpos, commit, stamps, frames),
+                               self.notify if commit else None)
         return _ServiceCall(self, fut, done, int(frames or len(stamps)))
 
     def reset(self) -> None:
