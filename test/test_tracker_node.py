@@ -52,6 +52,8 @@ part.commit_frames, part.simulate_frames = 2, 2
 part_ok = call(part)
 part.simulate_frames = 1                      # fewer than it commits
 part_bad = call(part)
+part.commit_frames, part.simulate_frames, part.motion_only = 0, 0, True   # a guided step's call
+motion = call(part)
 deadline = time.monotonic() + 10
 while time.monotonic() < deadline and min(len(v) for v in got.values()) < 7:   # all three topics
     rclpy.spin_once(node, timeout_sec=0.1)
@@ -63,6 +65,8 @@ print(json.dumps({
     'part': [part_ok.accepted, len(part_ok.tracked_qpos) // (7 + len(hum.hinges)), len(part_ok.success),
              len(part_ok.contacts)],
     'part_bad': [part_bad.accepted, part_bad.message],
+    'motion_only': [motion.accepted, len(motion.tracked_qpos) // (7 + len(hum.hinges)), len(motion.success),
+                    len(motion.tracked_joint_positions), len(motion.contacts)],
     'js_stamps': [m.header.stamp.nanosec for m in got['joint_states']],
     'js_names': list(got['joint_states'][0].name) if got['joint_states'] else [],
     'status': [m.reason for m in got['tracking_status']], 'contact_msgs': len(got['contacts']),
@@ -89,6 +93,7 @@ def test_track_motion_from_another_process(tmp_path):
     assert not out['rejected'] and 'reference_qpos has 10 values' in out['why']
     assert out['part'] == [True, 2, 2, 2]          # simulate_frames: the response holds those frames
     assert not out['part_bad'][0] and 'simulate_frames 1 is outside' in out['part_bad'][1]
+    assert out['motion_only'] == [True, 6, 6, 0, 0]      # the motion alone: no joints, no contacts
     # the committed frames, in order (5, then 2 of the partly simulated request)
     assert out['js_stamps'] == [i * 33_333_333 for i in range(5)] + [0, 33_333_333]
     assert out['js_names'][0] == 'left_hip_x'

@@ -2,20 +2,24 @@
 
 A keypoint bag (default: the shipped sample; ``make bench`` uses a longer synthetic bag of a
 test clip) is played through bag_player -> motion_estimator <-> physics_tracker at 30 Hz
-(playback rate 1) and faster (``--fast-rate``, default 4, i.e. 120 Hz offered); then an image
+(playback rate 1), as a 60 Hz stream (the same bag with a frame interpolated between each two:
+``write_faster_bag``; the estimator resamples it to its 30 Hz) and faster (``--fast-rate``,
+default 4, i.e. 120 Hz offered: more frames per second than the graph can estimate); then an image
 bag (``--video``, default a generated one: scikit-image's astronaut photograph, panned) through
 keypoint_detector -> motion_estimator <-> physics_tracker at 30 Hz, the camera pose from the
 estimator's parameters. A probe node subscribes the input (``keypoints`` or ``image``) and the
 output ``joint_states`` and records when each arrives (wall clock), matched by stamp. Reported
 per case:
 
-* ``frames_in`` / ``frames_out`` (inputs with a joint_states message), ``no_pose`` (inputs the
+* ``frames_in`` / ``frames_out`` (inputs with a joint_states message, or at 60 Hz a status with a
+  pose: the tracker's frames are the 30 Hz ones), ``no_pose`` (inputs the
   estimator reported on ``motion/status`` without a pose, e.g. ``no_person`` while the person is
   out of view) and ``dropped`` (inputs with neither: lost);
 * ``sustained_fps``: frames accounted for (a ``motion/status`` message each) that came out while
   the input was flowing, per second of input (first to last input frame); a graph that keeps up
   with 30 Hz input gives about 30 (the last few frames come out after the input ends);
-* ``latency_ms`` p50 / p95 / max: from an input frame's arrival to its joint_states' arrival
+* ``latency_ms`` p50 / p95 / max: from an input frame's arrival to its joint_states' arrival (at
+  60 Hz: the inputs on the tracker's 30 Hz frames)
   (both at the probe, so both through DDS), and ``late`` (above ``--late-ms``, default 200);
 * ``cpu_percent`` per node process (user + system time over the case's wall time; 100 = one core).
 
@@ -82,6 +86,48 @@ def person_video(path: Path, frames: int = 150, fps: float = 30.0, size: tuple[i
     return path
 
 
+#: motion/status reasons of a frame that has a pose
+POSED = ('ok', 'interpolated', 'tracking_failed')
+
+
+def write_faster_bag(source: Path, out: Path, factor: int) -> int:
+    """``source`` (a keypoint bag) at ``factor`` times its frame rate: between two keypoint frames,
+    ``factor - 1`` frames interpolated linearly (confidence: the lower of the two; a frame next to
+    one without a detection is a copy of the nearer); the other topics as they are. Returns the
+    keypoint frames written."""
+    from .bagio import BagWriter, read_messages, typestore
+    store = typestore()
+    msgs = [(m.topic, m.msgtype, m.log_time_ns, store.deserialize_cdr(m.data, m.msgtype))
+            for m in read_messages(source, ['/keypoints', '/camera_info', '/ground_truth/camera_pose'])]
+    kps = [m for m in msgs if m[0] == '/keypoints']
+    frames = 0
+    with BagWriter(out, 'mcap') as bag:
+        for topic, msgtype in {(m[0], m[1]) for m in msgs}:
+            bag.add_topic(topic, msgtype)
+        for topic, msgtype, t, msg in msgs:
+            if topic != '/keypoints':
+                bag.write(topic, t, store.serialize_cdr(msg, msgtype))
+        for (_, msgtype, ta, a), (_, _, tb, b) in zip(kps, kps[1:] + [kps[-1]]):
+            ns_a = a.header.stamp.sec * 1_000_000_000 + a.header.stamp.nanosec
+            ns_b = b.header.stamp.sec * 1_000_000_000 + b.header.stamp.nanosec
+            steps = factor if ns_b > ns_a else 1                   # the last frame: itself only
+            for k in range(steps):
+                w = k / steps
+                msg = store.deserialize_cdr(store.serialize_cdr(a, msgtype), msgtype)
+                both = len(a.x) == len(b.x) and len(a.x) > 0
+                if k and both:
+                    msg.x = ((1 - w) * a.x + w * b.x).astype(np.float32)
+                    msg.y = ((1 - w) * a.y + w * b.y).astype(np.float32)
+                    msg.confidence = np.minimum(a.confidence, b.confidence).astype(np.float32)
+                elif k and w > 0.5:
+                    msg = store.deserialize_cdr(store.serialize_cdr(b, msgtype), msgtype)
+                ns = ns_a + (ns_b - ns_a) * k // steps
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+                bag.write('/keypoints', ta + (tb - ta) * k // steps, store.serialize_cdr(msg, msgtype))
+                frames += 1
+    return frames
+
+
 def _cpu_seconds(pid: int) -> float:
     try:
         fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
@@ -126,6 +172,7 @@ class _Probe:
         self.outputs: dict[int, float] = {}
         self.statuses: dict[int, float] = {}
         self.dropped: set[int] = set()               # frames with a dropped status (detector or estimator)
+        self.posed: set[int] = set()                 # frames whose status says they have a pose
         if images:
             self.node.create_subscription(TrackingStatus, 'keypoints/detector_status', self._detector_status, qos)
             self.node.create_subscription(Image, 'image', lambda m: self._got(self.inputs, m),
@@ -142,6 +189,8 @@ class _Probe:
 
     def _status(self, msg):
         self._got(self.statuses, msg)
+        if msg.reason in POSED:
+            self.posed.add(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
         if msg.reason == 'dropped':
             self.dropped.add(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
 
@@ -157,18 +206,21 @@ class _Probe:
             self.executor.spin_once(timeout_sec=0.05)
 
     def reset(self):
-        self.inputs, self.outputs, self.statuses, self.dropped = {}, {}, {}, set()
+        self.inputs, self.outputs, self.statuses, self.dropped, self.posed = {}, {}, {}, set(), set()
 
     def accounting(self) -> dict:
         """Input frames with joint_states, with only a status (no pose; ``dropped``: of those, the
         frames with a dropped status), and with neither (``no_status``). An input counts when the
         probe saw it or a status stamped with it (a probe subscription can miss a message the
         graph got, the first ones before discovery settles above all)."""
-        outs, sts = self.outputs, self.statuses
+        sts = self.statuses
+        # joint_states come at the tracker's 30 Hz frames: at 60 Hz input every other input has
+        # them, and the others a pose on motion/kinematic (their status says so)
+        outs = set(self.outputs) | self.posed
         ins = set(self.inputs) | set(sts)          # every input frame's status carries its stamp
-        return {'frames_in': len(ins), 'frames_out': len(ins & set(outs)),
+        return {'frames_in': len(ins), 'frames_out': len(ins & outs),
                 # joint_states between the input stamps: the tracker's 30 Hz frames where an input was lost
-                'filled_in': len(set(outs) - ins),
+                'filled_in': len(set(self.outputs) - ins),
                 'no_pose': sum(1 for s in ins if s in sts and s not in outs),
                 'dropped': sum(1 for s in ins if s in self.dropped and s not in outs),
                 'no_status': sum(1 for s in ins if s not in sts and s not in outs)}
@@ -215,7 +267,9 @@ def run_case(probe: _Probe, bag: Path, body: Path | None, rate: float, late_ms: 
         wall = max(t1 - t0, 1e-9)
         cpu = {n: round(100.0 * (cpu1[n] - cpu0[n]) / wall, 1) for n in pids
                if np.isfinite(cpu1[n] - cpu0[n])}          # a node that has already exited is left out
-    return {'rate': rate, 'offered_hz': 30.0 * rate, **probe.accounting(),
+    span = (max(ins) - min(ins)) / 1e9 if len(ins) > 1 else 0.0        # of the input stamps
+    stamp_hz = (len(ins) - 1) / span if span > 0 else 30.0
+    return {'rate': rate, 'offered_hz': round(stamp_hz * rate, 1), **probe.accounting(),
             'sustained_fps': round(during / max(last_in - first_in, 1e-9), 1),
             'latency_ms': {'p50': round(float(np.percentile(lat, 50)), 1) if lat.size else None,
                            'p95': round(float(np.percentile(lat, 95)), 1) if lat.size else None,
@@ -230,8 +284,11 @@ def run_bench(bag: str | Path | None = None, body: str | Path | None = None, fas
     bag = Path(bag) if bag else SAMPLE
     body = Path(body) if body else (SAMPLE_BODY if bag == SAMPLE else None)
     results = {'bag': str(bag), 'estimator': extra or {}, 'cases': {}}
-    cases = [('keypoints_30hz', bag, body, 1.0, False), ('keypoints_fast', bag, body, fast_rate, False)]
     with tempfile.TemporaryDirectory(prefix='physguide-bench-video-') as tmp:
+        bag60 = Path(tmp) / 'keypoints_60hz'
+        write_faster_bag(bag, bag60, 2)
+        cases = [('keypoints_30hz', bag, body, 1.0, False), ('keypoints_60hz', bag60, body, 1.0, False),
+                 ('keypoints_fast', bag, body, fast_rate, False)]
         if images:
             from .videobag import write_video_bag
             src = Path(video) if video else person_video(Path(tmp) / 'person.avi')

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from array import array
+
 import numpy as np
 
 from .humanoid import PARENTS_OF_SITES
@@ -38,6 +40,14 @@ def reference_from_request(req, qpos_names: list[str]) -> tuple[np.ndarray | Non
     return values.reshape(n, len(names))[:, order], ''
 
 
+def doubles(values) -> array:
+    """float64 values as an array.array('d'): a message's float64[] field takes it without the
+    per-element checks a list goes through."""
+    out = array('d')
+    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    return out
+
+
 def contact_array(header, contacts) -> object:
     """A physguide_msgs/ContactArray from the tracker's ContactInfo list."""
     from physguide_msgs.msg import Contact, ContactArray
@@ -59,8 +69,8 @@ def joint_state(header, names, position, velocity) -> object:
     msg = JointState()
     msg.header = header
     msg.name = list(names)
-    msg.position = [float(v) for v in position]
-    msg.velocity = [float(v) for v in velocity]
+    msg.position = doubles(position)
+    msg.velocity = doubles(velocity)
     return msg
 
 

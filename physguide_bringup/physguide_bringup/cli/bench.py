@@ -121,11 +121,13 @@ def add_arguments(sub) -> None:
 
     bg = besub.add_parser('graph', help='the whole graph over DDS: fps, latency, drops, CPU per node',
                           description='Play a keypoint bag through bag_player -> motion_estimator <-> '
-                                      'physics_tracker (one process per node) at 30 Hz and faster; a probe '
+                                      'physics_tracker (one process per node) at 30 Hz, as a 60 Hz stream (a '
+                                      'frame interpolated between each two) and faster; then images through the '
+                                      'detector at 640x480 and 1920x1080; a probe '
                                       'measures sustained fps, latency from input to joint_states (p50, p95, '
                                       'max), late and dropped frames, and CPU per node.',
-                          epilog='JSON keys: bag, video, estimator (overrides), cases.{keypoints_30hz, keypoints_fast, '
-                                 'images_30hz}: rate, offered_hz, '
+                          epilog='JSON keys: bag, video, estimator (overrides), cases.{keypoints_30hz, keypoints_60hz, '
+                                 'keypoints_fast, images_30hz, images_1080p_30hz}: rate, offered_hz, '
                                  'frames_in, frames_out, no_pose, dropped, sustained_fps, latency_ms.{p50,p95,max}, late, '
                                  'cpu_percent.<node> (100 = one core).')
     bg.add_argument('--bag', help='keypoint bag with /keypoints, /camera_info, /ground_truth/camera_pose '

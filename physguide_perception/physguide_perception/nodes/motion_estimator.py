@@ -78,6 +78,7 @@ from std_srvs.srv import Trigger
 from physguide_msgs.msg import HumanMotion, Keypoints2D, Keypoints3D, TrackingStatus
 from physguide_msgs.srv import TrackMotion
 
+from physguide_physics.conversions import doubles
 from physguide_physics.rotations import quat_to_matrix
 
 from ..conversions import keypoints3d_msg_to_array, keypoints_msg_to_arrays
@@ -163,10 +164,11 @@ class ServiceTracker:
         req = TrackMotion.Request()
         req.frame_stamps = list(stamps)
         req.qpos_names = self.names
-        req.reference_qpos = np.asarray(qpos, dtype=np.float64).ravel().tolist()
+        req.reference_qpos = doubles(qpos)
         req.commit_frames = int(commit)
         req.simulate_frames = int(frames or 0)
         req.frame_id = self.frame_id
+        req.motion_only = not commit          # a guided step needs the motion alone
         return req
 
     @staticmethod

@@ -30,7 +30,7 @@ from std_srvs.srv import Trigger
 from physguide_msgs.msg import ContactArray, TrackingStatus
 from physguide_msgs.srv import TrackMotion
 
-from ..conversions import contact_array, joint_state, reference_from_request, root_pose, skeleton_markers
+from ..conversions import contact_array, doubles, joint_state, reference_from_request, root_pose, skeleton_markers
 from ..body import body_to_json, load_body
 from ..humanoid import build_humanoid
 from ..skeleton import JOINTS
@@ -128,18 +128,20 @@ class TrackerNode(CheckedParameters, Node):
             n = len(res.qpos)
             resp.accepted = True
             resp.message = 'ok'
-            resp.tracked_qpos = res.qpos.ravel().tolist()
-            resp.joint_names = list(JOINTS)
-            resp.tracked_joint_positions = res.joints.ravel().tolist()
+            resp.tracked_qpos = doubles(res.qpos)
             resp.success = [bool(s) for s in res.success]
-            for k in range(n):
-                resp.contacts.append(contact_array(Header(stamp=req.frame_stamps[k], frame_id=frame),
-                                                   res.contacts[k]))
+            contacts = [] if req.motion_only else [
+                contact_array(Header(stamp=req.frame_stamps[k], frame_id=frame), res.contacts[k]) for k in range(n)]
+            if not req.motion_only:
+                resp.joint_names = list(JOINTS)
+                resp.tracked_joint_positions = doubles(res.joints)
+                resp.contacts = contacts
             if req.commit_frames:
-                self._publish(req, res, int(req.commit_frames), frame)
+                self._publish(req, res, int(req.commit_frames), frame, contacts)
         return resp
 
-    def _publish(self, req, res, k: int, frame: str) -> None:
+    def _publish(self, req, res, k: int, frame: str, contacts: list) -> None:
+        """The first ``k`` frames out (``contacts``: their ContactArrays when already made)."""
         fps = self.tracker.config.fps
         hinges = self.humanoid.hinges
         shown = res.output if res.output is not None else res.qpos     # glided after a re-seed
@@ -149,7 +151,7 @@ class TrackerNode(CheckedParameters, Node):
             prev = self._last_q if self._last_q is not None else q
             vel = (q[7:] - prev[7:]) * fps
             self._joints.publish(joint_state(header, hinges, q[7:], vel))
-            self._contacts.publish(contact_array(header, res.contacts[i]))
+            self._contacts.publish(contacts[i] if i < len(contacts) else contact_array(header, res.contacts[i]))
             status = TrackingStatus()
             status.header = header
             status.success = bool(res.success[i])
