@@ -125,7 +125,7 @@ class LandmarkFusion:
                 lam *= 10.0
             else:
                 break
-            self._sites(q)                                # the data at q again for the Jacobians
+            # the data is at q: its residual was the last kinematics computed (the Jacobians' state)
         p = self._sites(q)
         shift = hip0 - 0.5 * (p[HIPS[0]] + p[HIPS[1]])
         # the lower ankle keeps its height: a straighter or bent leg moves the body, not the foot
