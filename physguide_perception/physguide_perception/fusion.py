@@ -166,13 +166,12 @@ def fit_root_to_keypoints(qpos: np.ndarray, keypoints_norm: np.ndarray, camera: 
     kp = np.asarray(keypoints_norm, dtype=np.float64)
     R = camera.rotation
     ex, ey = R[:, 0], R[:, 1]                      # world x and y seen in the camera frame
-    for f in range(len(q)):
+    used = np.flatnonzero((kp[:, :, 2] > 0).sum(axis=1) >= min_keypoints)
+    _, coco = kinematics(q[used])                  # the sites of every frame that is fitted, at once
+    for f, sites in zip(used, coco):
         w = kp[f, :, 2]
         ok = w > 0
-        if ok.sum() < min_keypoints:
-            continue
-        _, coco = kinematics(q[f][None])
-        P = camera.to_camera(coco[0])[ok]
+        P = camera.to_camera(sites)[ok]
         x, y, s = kp[f, ok, 0], kp[f, ok, 1], np.sqrt(w[ok])
         A = np.concatenate([np.stack([ex[0] - x * ex[2], ey[0] - x * ey[2]], -1),
                             np.stack([ex[1] - y * ex[2], ey[1] - y * ey[2]], -1)]) * np.concatenate([s, s])[:, None]
