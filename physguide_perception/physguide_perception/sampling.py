@@ -78,19 +78,6 @@ class PendingTrack(Protocol):
     def result(self) -> TrackOutcome: ...
 
 
-class DoneTrack:
-    """A :class:`PendingTrack` that is already done (a backend that simulates at once)."""
-
-    def __init__(self, outcome: TrackOutcome):
-        self.outcome = outcome
-
-    def done(self) -> bool:
-        return True
-
-    def result(self) -> TrackOutcome:
-        return self.outcome
-
-
 class LocalTracker:
     """:class:`TrackerBackend` on an in-process tracker."""
 
