@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from physguide_physics.camera import Camera
+from physguide_physics.rotations import kabsch
 
 #: COCO-17 indices of the body keypoints that are fused (face keypoints are left to the estimate).
 BODY = list(range(5, 17))
@@ -44,6 +45,8 @@ class FusionConfig:
     damping: float = 1e-3        #: least damping (m^2 per rad^2): keeps badly determined angles put
     min_keypoints: int = 6       #: body keypoints with finite 3D a frame needs to be fused
     keep_ankle: bool = True      #: the lower ankle keeps its height (False: the hips' midpoint keeps its)
+    align: bool = False          #: first rotate the detector's 3D onto ours (Kabsch over the fused keypoints):
+                                 #: the blend then moves the articulation only, not the body's orientation
 
     def validate(self) -> None:
         if not 0.0 <= self.weight <= 1.0:
@@ -98,6 +101,8 @@ class LandmarkFusion:
         ankle0 = min(p[ANKLES[0], 2], p[ANKLES[1], 2])
         ours = (p - hip0) @ R.T                      # camera axes, hip-centred
         theirs = lm - 0.5 * (lm[HIPS[0]] + lm[HIPS[1]])
+        if cfg.align:                                # their orientation left out: ours stays
+            theirs = theirs @ kabsch(theirs[keys], ours[keys])
         target = (ours[keys] + cfg.weight * (theirs[keys] - ours[keys])) @ R   # back to world axes
         nv = self.model.nv
         lam = cfg.damping

@@ -96,3 +96,36 @@ def test_fusion_config_is_checked():
         FusionConfig(weight=1.5).validate()
     with pytest.raises(ValueError):
         FusionConfig(iterations=0).validate()
+
+
+def test_aligned_the_blend_keeps_the_estimates_orientation_and_moves_the_articulation(walk):
+    """3D keypoints of the same pose leaning 25 degrees (rotated about the camera's x axis): the
+    plain blend leans the fused pose with them; aligned first (``align``), the pose stays as it
+    was. 3D keypoints of another pose, leaning too: aligned, the fused pose takes that pose's
+    articulation (its keypoints nearer the other pose's, up to a rotation) without the lean."""
+    q, cam, kin = walk
+    est, other = q[10], q[30]
+    a = np.radians(25.0)
+    lean = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    ours = _rel_cam(kin, cam, est)[0]
+
+    def torso_tilt(pose):
+        rel = _rel_cam(kin, cam, pose)[0]
+        up = 0.5 * (rel[5] + rel[6])
+        ref = 0.5 * (ours[5] + ours[6])
+        return np.degrees(np.arccos(up @ ref / np.linalg.norm(up) / np.linalg.norm(ref)))
+    leaning = _landmarks(ours @ lean.T)
+    plain = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6)).frame(est, leaning, cam)
+    aligned = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6, align=True)).frame(est, leaning, cam)
+    assert torso_tilt(plain) > 15.0
+    assert torso_tilt(aligned) < 1.0
+    np.testing.assert_allclose(aligned, est, atol=1e-6)
+    # another pose, leaning: its articulation comes, its lean does not
+    theirs = _rel_cam(kin, cam, other)[0]
+    fused = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6, align=True)).frame(
+        est, _landmarks(theirs @ lean.T), cam)
+    from physguide_physics.metrics import pa_mpjpe
+    before = pa_mpjpe(ours[None, BODY], theirs[None, BODY])
+    after = pa_mpjpe(_rel_cam(kin, cam, fused)[:, BODY], theirs[None, BODY])
+    assert after < 0.5 * before
+    assert torso_tilt(fused) < 0.5 * torso_tilt(plain)

@@ -128,9 +128,8 @@ def root_rotation_aligned_mpjpe(pred: np.ndarray, gt: np.ndarray, root_pred: np.
     a posture whose place and heading are not asked for, as for a detector's hip-centred 3D."""
     p = np.asarray(pred, float) - np.asarray(root_pred, float)[:, None]
     g = np.asarray(gt, float) - np.asarray(root_gt, float)[:, None]
+    from .rotations import kabsch
     out = np.empty_like(p)
     for f in range(len(p)):
-        u, _, vt = np.linalg.svd(p[f].T @ g[f])
-        d = np.sign(np.linalg.det(u @ vt))
-        out[f] = p[f] @ (u @ np.diag([1.0, 1.0, d]) @ vt)
+        out[f] = p[f] @ kabsch(p[f], g[f])
     return mpjpe(out, g)

@@ -100,3 +100,11 @@ def matrix_to_quat(rot: np.ndarray) -> np.ndarray:
         q = np.asarray(q)
         out[i] = q if q[0] >= 0 else -q
     return (out / np.linalg.norm(out, axis=-1, keepdims=True)).reshape(m.shape[:-2] + (4,))
+
+
+def kabsch(p: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """The rotation (3, 3) M that takes the (N, 3) points ``p`` best onto ``g`` as ``p @ M`` (least
+    squares, no translation, no scale, no reflection; both centred by the caller)."""
+    u, _, vt = np.linalg.svd(p.T @ g)
+    d = np.sign(np.linalg.det(u @ vt))
+    return u @ np.diag([1.0, 1.0, d]) @ vt
