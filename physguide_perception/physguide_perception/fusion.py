@@ -28,12 +28,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from physguide_physics.camera import Camera
-from physguide_physics.rotations import kabsch
+from physguide_physics.rotations import kabsch, matrix_to_quat, quat_to_matrix, rotvec_to_matrix
 
 #: COCO-17 indices of the body keypoints that are fused (face keypoints are left to the estimate).
 BODY = list(range(5, 17))
 HIPS = (11, 12)
 ANKLES = (15, 16)
+#: FusionConfig.orientation's choices
+ORIENTATIONS = ('blend', 'ours', 'apart')
 
 
 @dataclass(frozen=True)
@@ -45,14 +47,29 @@ class FusionConfig:
     damping: float = 1e-3        #: least damping (m^2 per rad^2): keeps badly determined angles put
     min_keypoints: int = 6       #: body keypoints with finite 3D a frame needs to be fused
     keep_ankle: bool = True      #: the lower ankle keeps its height (False: the hips' midpoint keeps its)
-    align: bool = False          #: first rotate the detector's 3D onto ours (Kabsch over the fused keypoints):
-                                 #: the blend then moves the articulation only, not the body's orientation
+    #: the body's orientation: 'blend' (the targets carry theirs, solved with the articulation),
+    #: 'ours' (their 3D first rotated onto ours, Kabsch over the fused keypoints: the articulation
+    #: alone is blended) or 'apart' (as 'ours', then the body turned about the hips by ``weight``
+    #: of the rotation from ours to theirs)
+    orientation: str = 'blend'
 
     def validate(self) -> None:
         if not 0.0 <= self.weight <= 1.0:
             raise ValueError(f'fusion weight must be within 0..1, got {self.weight}')
         if self.iterations < 1 or self.damping <= 0:
             raise ValueError('fusion needs iterations >= 1 and damping > 0')
+        if self.orientation not in ORIENTATIONS:
+            raise ValueError(f'fusion orientation {self.orientation!r}: use one of {", ".join(ORIENTATIONS)}')
+
+
+def _fraction(rot: np.ndarray, w: float) -> np.ndarray:
+    """The rotation ``w`` of the way along ``rot`` (the same axis, ``w`` times the angle)."""
+    q = matrix_to_quat(rot)                          # w >= 0: the angle within 0..pi
+    v = q[1:]
+    s = float(np.linalg.norm(v))
+    if s < 1e-12:
+        return np.eye(3)
+    return rotvec_to_matrix(v / s * (2.0 * np.arctan2(s, q[0]) * w))
 
 
 class LandmarkFusion:
@@ -101,8 +118,12 @@ class LandmarkFusion:
         ankle0 = min(p[ANKLES[0], 2], p[ANKLES[1], 2])
         ours = (p - hip0) @ R.T                      # camera axes, hip-centred
         theirs = lm - 0.5 * (lm[HIPS[0]] + lm[HIPS[1]])
-        if cfg.align:                                # their orientation left out: ours stays
-            theirs = theirs @ kabsch(theirs[keys], ours[keys])
+        turn = None
+        if cfg.orientation != 'blend':               # their orientation left out of the targets
+            M = kabsch(theirs[keys], ours[keys])     # theirs @ M ~ ours; M takes ours to theirs
+            theirs = theirs @ M
+            if cfg.orientation == 'apart':           # weight of it, in world axes
+                turn = R.T @ _fraction(M, cfg.weight) @ R
         target = (ours[keys] + cfg.weight * (theirs[keys] - ours[keys])) @ R   # back to world axes
         nv = self.model.nv
         lam = cfg.damping
@@ -131,6 +152,11 @@ class LandmarkFusion:
             else:
                 break
             # the data is at q: its residual was the last kinematics computed (the Jacobians' state)
+        if turn is not None:                         # the body turned about its hips' midpoint
+            p = self._sites(q)
+            hip = 0.5 * (p[HIPS[0]] + p[HIPS[1]])
+            q[:3] = hip + turn @ (q[:3] - hip)
+            q[3:7] = matrix_to_quat(turn @ quat_to_matrix(q[3:7]))
         p = self._sites(q)
         shift = hip0 - 0.5 * (p[HIPS[0]] + p[HIPS[1]])
         # the lower ankle keeps its height: a straighter or bent leg moves the body, not the foot

@@ -100,9 +100,10 @@ def test_fusion_config_is_checked():
 
 def test_aligned_the_blend_keeps_the_estimates_orientation_and_moves_the_articulation(walk):
     """3D keypoints of the same pose leaning 25 degrees (rotated about the camera's x axis): the
-    plain blend leans the fused pose with them; aligned first (``align``), the pose stays as it
+    plain blend leans the fused pose with them; aligned first (``orientation='ours'``), the pose stays as it
     was. 3D keypoints of another pose, leaning too: aligned, the fused pose takes that pose's
-    articulation (its keypoints nearer the other pose's, up to a rotation) without the lean."""
+    articulation (its keypoints nearer the other pose's, up to a rotation) without the lean; with
+    the orientation apart at weight 0.5 it leans half as far as the 3D keypoints."""
     q, cam, kin = walk
     est, other = q[10], q[30]
     a = np.radians(25.0)
@@ -116,16 +117,23 @@ def test_aligned_the_blend_keeps_the_estimates_orientation_and_moves_the_articul
         return np.degrees(np.arccos(up @ ref / np.linalg.norm(up) / np.linalg.norm(ref)))
     leaning = _landmarks(ours @ lean.T)
     plain = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6)).frame(est, leaning, cam)
-    aligned = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6, align=True)).frame(est, leaning, cam)
+    aligned = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6, orientation='ours')).frame(est, leaning, cam)
     assert torso_tilt(plain) > 15.0
     assert torso_tilt(aligned) < 1.0
     np.testing.assert_allclose(aligned, est, atol=1e-6)
     # another pose, leaning: its articulation comes, its lean does not
     theirs = _rel_cam(kin, cam, other)[0]
-    fused = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6, align=True)).frame(
+    fused = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6, orientation='ours')).frame(
         est, _landmarks(theirs @ lean.T), cam)
     from physguide_physics.metrics import pa_mpjpe
     before = pa_mpjpe(ours[None, BODY], theirs[None, BODY])
     after = pa_mpjpe(_rel_cam(kin, cam, fused)[:, BODY], theirs[None, BODY])
     assert after < 0.5 * before
     assert torso_tilt(fused) < 0.5 * torso_tilt(plain)
+    half = LandmarkFusion(kin, FusionConfig(weight=0.5, iterations=6, orientation='apart')).frame(est, leaning, cam)
+    assert abs(torso_tilt(half) - 12.5) < 1.0
+    _, c0 = kin(est[None])
+    _, c1 = kin(half[None])
+    np.testing.assert_allclose(c1[0, list(HIPS)].mean(0)[:2], c0[0, list(HIPS)].mean(0)[:2], atol=1e-9)
+    with pytest.raises(ValueError, match='orientation'):
+        FusionConfig(orientation='sideways').validate()

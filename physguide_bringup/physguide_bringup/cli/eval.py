@@ -23,8 +23,8 @@ def cmd_eval(args) -> int:
             base = replace(base, root_fit=True)
         if args.landmark_weight is not None:
             base = replace(base, fusion=replace(base.fusion, weight=args.landmark_weight))
-        if args.landmark_align:
-            base = replace(base, fusion=replace(base.fusion, align=True))
+        if args.landmark_orientation:
+            base = replace(base, fusion=replace(base.fusion, orientation=args.landmark_orientation))
         base.validate()
     except ValueError as err:
         return error('physguide eval', str(err))
@@ -114,9 +114,10 @@ def add_arguments(sub) -> None:
     ev.add_argument('--landmark-weight', type=float,
                     help='share of the detector\'s 3D keypoints in the final pose of the rows that get them '
                          '(0..1; 0: the encoder input only; default 0.6, the node\'s)')
-    ev.add_argument('--landmark-align', action='store_true',
-                    help='rotate the detector\'s 3D keypoints onto the estimate before blending them (the node\'s '
-                         'landmark_align: the blend changes the articulation only)')
+    ev.add_argument('--landmark-orientation', choices=('blend', 'ours', 'apart'),
+                    help='the body\'s orientation in the blend (the node\'s landmark_orientation): blend (default), '
+                         'ours (the detector\'s 3D rotated onto the estimate first) or apart (as ours, then the '
+                         'body turned by the weight of the rotation between them)')
     ev.add_argument('--root-fit', action='store_true',
                     help='every row moves its final poses across the floor onto their detections '
                          '(the node\'s root_from_keypoints)')

@@ -287,9 +287,11 @@ class MotionEstimatorNode(CheckedParameters, Node):
             description='share of the detector\'s 3D keypoints in each body keypoint of the final pose (relative '
                         'to the hips; the pose is moved there before tracking); 0: only the encoder sees them',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)], **ro))
-        d('landmark_align', e.fusion.align, ParameterDescriptor(
-            description='rotate the detector\'s 3D keypoints onto the estimate before blending (Kabsch): the blend '
-                        'then changes the articulation only, not the body\'s orientation', **ro))
+        d('landmark_orientation', e.fusion.orientation, ParameterDescriptor(
+            description='the body\'s orientation in the blend: blend (the detector\'s, solved with the '
+                        'articulation), ours (its 3D rotated onto the estimate first: the articulation alone is '
+                        'blended) or apart (as ours, then the body turned by landmark_weight of the rotation '
+                        'between the two)', **ro))
         d('root_from_keypoints', e.root_fit, ParameterDescriptor(
             description='move each final pose across the floor (its height kept) to where it projects best onto '
                         'its detections, before smoothing and tracking', **ro))
@@ -309,7 +311,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
                                    smooth_root=float(gp('smooth_root')),
                                    min_frames=int(gp('min_frames')), min_keypoints=int(gp('min_keypoints')),
                                    fusion=replace(e.fusion, weight=float(gp('landmark_weight')),
-                                                  align=bool(gp('landmark_align'))),
+                                                  orientation=str(gp('landmark_orientation'))),
                                    root_fit=bool(gp('root_from_keypoints')),
                                    sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient')),
                                                          start=float(gp('start'))))
