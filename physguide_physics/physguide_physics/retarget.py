@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .humanoid import Humanoid, geom_lowest_z
+from .humanoid import Humanoid, geoms_lowest_z
 from .rotations import matrix_to_6d
 from .skeleton import JOINTS, PARENTS
 
@@ -168,7 +168,7 @@ class Retargeter:
             joints[f] = self._site_positions()
             rot6[f] = local_rotations_6d(self, d)
             for side, geoms in enumerate(self.foot_geoms):
-                soles[f, side] = min(geom_lowest_z(m, d, g) for g in geoms)
+                soles[f, side] = geoms_lowest_z(m, d, geoms)
         return joints, rot6, soles
 
     def kinematics(self, qpos: np.ndarray) -> np.ndarray:
