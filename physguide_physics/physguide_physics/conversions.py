@@ -33,7 +33,7 @@ def reference_from_request(req, qpos_names: list[str]) -> tuple[np.ndarray | Non
         return None, 'frame_stamps must be strictly increasing'
     if req.commit_frames > n:
         return None, f'commit_frames {req.commit_frames} exceeds the {n} frames sent'
-    sim = int(getattr(req, 'simulate_frames', 0))
+    sim = int(req.simulate_frames)
     if sim and not max(1, req.commit_frames) <= sim <= n:
         return None, f'simulate_frames {sim} is outside commit_frames..frames sent ({req.commit_frames}..{n})'
     order = [names.index(q) for q in qpos_names]
