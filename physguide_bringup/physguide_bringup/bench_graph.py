@@ -28,6 +28,7 @@ Bounded: one pass over the bag per case; nothing leaves loopback.
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import subprocess
@@ -113,14 +114,14 @@ def write_faster_bag(source: Path, out: Path, factor: int) -> int:
             steps = factor if ns_b > ns_a else 1                   # the last frame: itself only
             for k in range(steps):
                 w = k / steps
-                msg = store.deserialize_cdr(store.serialize_cdr(a, msgtype), msgtype)
+                msg = copy.deepcopy(a)
                 both = len(a.x) == len(b.x) and len(a.x) > 0
                 if k and both:
                     msg.x = ((1 - w) * a.x + w * b.x).astype(np.float32)
                     msg.y = ((1 - w) * a.y + w * b.y).astype(np.float32)
                     msg.confidence = np.minimum(a.confidence, b.confidence).astype(np.float32)
                 elif k and w > 0.5:
-                    msg = store.deserialize_cdr(store.serialize_cdr(b, msgtype), msgtype)
+                    msg = copy.deepcopy(b)
                 ns = ns_a + (ns_b - ns_a) * k // steps
                 msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
                 bag.write('/keypoints', ta + (tb - ta) * k // steps, store.serialize_cdr(msg, msgtype))
