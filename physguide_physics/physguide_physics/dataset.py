@@ -81,6 +81,9 @@ UNSEEN_SUBJECTS = {'cmu49', 'cmu60', 'cmu61', 'cmu135', 'cmu85', 'cmu90', 'cmu14
 _READ_MODULES = ('mocap/*.py', 'skeleton.py', 'rotations.py')
 #: modules whose code decides a retargeted clip, given its canonical motion and its body
 _RETARGET_MODULES = ('humanoid.py', 'retarget.py', 'skeleton.py', 'rotations.py')
+#: a clip whose still feet stand deeper than IKConfig.contact_depth below the floor in this share
+#: of its frames has more than one floor level (named in the build's summary)
+UNEVEN_FLOOR = 0.05
 TEST_FOLDERS = ('fair1',)
 TRAIN_FOLDERS = ('content', 'rokoko', 'cmu1', 'example-threejs/bvh')
 
@@ -412,7 +415,7 @@ def _retarget_job(src: Source, pos: np.ndarray, info: dict, hum, safe: str, ik: 
                  'duration_s': round((len(pos) - 1) / FPS, 2),
                  'error_mean_mm': round(float(err.mean()), 2), 'error_max_mm': round(float(err.max()), 1),
                  'contact_ratio': [round(float(x), 3) for x in res.contacts.mean(axis=0)],
-                 'floor_shift_m': round(res.floor_shift, 4),
+                 'floor_shift_m': round(res.floor_shift, 4), 'below_floor': round(res.below_floor, 3),
                  'floor_slope': [round(res.floor_plane[1], 4), round(res.floor_plane[2], 4)]}
         cache.write_text(json.dumps(entry))
         return entry
@@ -591,6 +594,12 @@ def format_report(report: dict, clips: bool = True) -> str:
                     f'mean retargeting error per clip: median {e["median_mm"]:.1f} mm, p95 {e["p95_mm"]:.1f}, '
                     f'max {e["max_mm"]:.1f} mm')
         rows.append('worst clips: ' + ', '.join(f'{c} {m:.1f} mm' for c, m in e['worst']))
+        uneven = [c for c in report['clips'] if c.get('below_floor', 0.0) >= UNEVEN_FLOOR]
+        if uneven:
+            rows.append(f'{len(uneven)} clips where still feet stand below the floor in at least '
+                        f'{UNEVEN_FLOOR:.0%} of the frames (terrain, steps: those frames are no floor contact): '
+                        + ', '.join(f'{c["clip"]} {c["below_floor"]:.0%}' for c in uneven[:8])
+                        + (' ...' if len(uneven) > 8 else ''))
         rows.append('per split: ' + '; '.join(
             f'{s} {report["hours"][s]:.2f} h, {len(report["splits"][s])} subjects' for s in SPLITS))
     rows.append(f'built {report["built"]}, failed {report["n_failed"]} in {report["seconds"]:.0f} s '

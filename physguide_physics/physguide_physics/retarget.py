@@ -35,6 +35,9 @@ class IKConfig:
     first_iterations: int = 200    #: for the first frame (from the rest pose)
     tolerance: float = 1e-4        #: stop a frame when the position update is below this (m)
     contact_height: float = 0.03   #: a foot is in contact when its sole is lower than this (m) ...
+    contact_depth: float = 0.06    #: ... and not deeper than this below the floor (m): a still foot further
+                                   #: down stands on a lower surface the flat floor does not model (terrain,
+                                   #: steps, a playground: the floor is the level the feet stand on most)
     contact_speed: float = 0.25    #: ... and it moves slower than this horizontally (m/s)
     max_floor_slope: float = 0.03  #: steepest capture-floor tilt corrected (rise per metre)
 
@@ -52,6 +55,8 @@ class RetargetResult:
     floor_shift: float            #: vertical shift applied to put the stance foot on z = 0 (m)
     floor_plane: tuple = (0.0, 0.0, 0.0)   #: levelled capture floor z = a + b x + c y of the targets
     targets: np.ndarray | None = None      #: (F, 24, 3) the targets after levelling and the shift
+    below_floor: float = 0.0               #: share of the frames in which a still foot stands deeper than
+                                           #: ``contact_depth`` below the floor (not labelled a contact)
 
 
 class Retargeter:
@@ -151,10 +156,11 @@ class Retargeter:
         qpos[:, 2] -= shift
         joints[..., 2] -= shift
         soles -= shift
-        contacts = _contact_labels(soles, joints, fps, self.config)
+        contacts, below = _contact_labels(soles, joints, fps, self.config)
         targets = targets - np.array([0.0, 0.0, shift])
         error = np.linalg.norm(joints - targets, axis=-1)
-        return RetargetResult(qpos, joints, rot6, contacts, soles, error, float(shift), plane, targets)
+        return RetargetResult(qpos, joints, rot6, contacts, soles, error, float(shift), plane, targets,
+                              float(below.any(axis=1).mean()) if len(below) else 0.0)
 
     def _evaluate(self, qpos: np.ndarray):
         mj, m, d = self._mj, self.model, self.data
@@ -260,11 +266,15 @@ def _floor_shift(soles: np.ndarray, fps: float, cfg: IKConfig) -> float:
     return float(np.median(lowest[still] if still.any() else lowest))
 
 
-def _contact_labels(soles: np.ndarray, joints: np.ndarray, fps: float, cfg: IKConfig) -> np.ndarray:
-    """(F, 2) foot contact from sole height and horizontal speed of the ankle and toe joints."""
-    out = np.zeros(soles.shape, dtype=bool)
+def _contact_labels(soles: np.ndarray, joints: np.ndarray, fps: float, cfg: IKConfig):
+    """(F, 2) foot contact with the floor from sole height and horizontal speed of the ankle and
+    toe joints, and (F, 2) still feet deeper than ``contact_depth`` below it (on another surface:
+    not a floor contact, or the physics metrics would score a flat floor's character against a
+    foot half a metre under it)."""
+    still = np.zeros(soles.shape, dtype=bool)
     for side, (ankle, toe) in enumerate((('left_ankle', 'left_foot'), ('right_ankle', 'right_foot'))):
         speed = np.minimum(_horizontal_speed(joints[:, JOINTS.index(ankle)], fps),
                            _horizontal_speed(joints[:, JOINTS.index(toe)], fps))
-        out[:, side] = (soles[:, side] < cfg.contact_height) & (speed < cfg.contact_speed)
-    return out
+        still[:, side] = speed < cfg.contact_speed
+    below = still & (soles < -cfg.contact_depth)
+    return still & (soles < cfg.contact_height) & ~below, below

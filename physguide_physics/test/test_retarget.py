@@ -76,3 +76,23 @@ def test_level_floor_recovers_a_tilt_and_ignores_foot_spacing():
     toe_z = out[:, JOINTS.index('left_foot'), 2]
     still = np.abs(np.gradient(toe_z)) < 1e-9
     assert np.ptp(toe_z[still]) < 0.01       # after levelling the stance toe stays at one height
+
+
+def test_a_still_foot_deep_below_the_floor_is_no_floor_contact():
+    from physguide_physics.retarget import IKConfig, _contact_labels
+    cfg = IKConfig()
+    n = 30
+    joints = np.zeros((n, len(JOINTS), 3))           # still feet (no horizontal speed)
+    soles = np.zeros((n, 2))
+    soles[:10, 0] = -0.02                            # mocap feet a little into the floor: contact
+    soles[10:20, 0] = -0.5                           # standing on a lower level: not the floor
+    soles[20:, 0] = 0.2                              # lifted
+    soles[:, 1] = np.linspace(0.0, 0.1, n)
+    contacts, below = _contact_labels(soles, joints, 30.0, cfg)
+    assert contacts[:10, 0].all() and not contacts[10:, 0].any()
+    assert below[10:20, 0].all() and below.sum() == 10
+    assert contacts[:, 1].tolist() == (soles[:, 1] < cfg.contact_height).tolist()
+    # moving feet are no contact at any height
+    joints[:, JOINTS.index('left_ankle'), 0] = joints[:, JOINTS.index('left_foot'), 0] = np.arange(n) * 0.05
+    contacts, below = _contact_labels(soles, joints, 30.0, cfg)
+    assert not contacts[:, 0].any() and not below[:, 0].any()
