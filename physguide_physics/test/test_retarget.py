@@ -45,6 +45,7 @@ def test_stance_foot_on_the_floor_and_walking_contacts(walk):
     assert np.all(res.contacts.sum(axis=0) > 5)         # each foot has stance phases
     assert abs(np.median(lowest[stance])) < 0.01        # the stance sole rests on z = 0
     assert lowest.min() > -0.03                         # no deep ground penetration
+    assert res.below_floor == 0.0                       # one floor level: no still foot under it
 
 
 def test_rotations_6d_rebuild_the_joint_positions(walk):
