@@ -71,3 +71,36 @@ def test_the_reprojection_of_the_simulated_body_against_the_detections():
     blind = kp.copy()
     blind[15, 2] = 0.1
     assert np.isnan(_reprojection(cam, coco[0], blind)[0])
+
+
+def test_legs_swapped_against_the_detections():
+    """demo._legs_swapped (the `physguide video` summary line): detections with the legs' sides
+    exchanged are a swap, the body's own projection and legs too close to tell apart are not, and
+    unconfident ankles are not checked."""
+    from physguide_bringup.demo import _legs_swapped
+    from physguide_perception.motion import Kinematics, camera_pose_from_parameters
+    from physguide_physics.camera import Camera
+    from physguide_physics.humanoid import BodyDims, build_humanoid
+    hum = build_humanoid(BodyDims.standard(1.75))
+    q = hum.rest_qpos()
+    _, coco = Kinematics(hum)(q[None])
+    rot, _ = camera_pose_from_parameters(1.2)       # facing the body from 4 m: its legs side by side
+    cam = Camera(width=640, height=480, fx=800.0, fy=800.0, cx=320.0, cy=240.0, rotation=rot,
+                 position=np.array([-4.0, 0.0, 1.2]))
+    uv, _ = cam.project(coco[0])
+    kp = np.column_stack([uv, np.ones(17)])
+    assert _legs_swapped(cam, coco[0], kp) is False
+    crossed = kp.copy()
+    crossed[[13, 14, 15, 16]] = kp[[14, 13, 16, 15]]
+    assert _legs_swapped(cam, coco[0], crossed) is True
+    # seen from the side the legs overlap in the image: exchanging them is no evidence either way
+    side = Camera(width=640, height=480, fx=800.0, fy=800.0, cx=320.0, cy=240.0,
+                  rotation=camera_pose_from_parameters(1.2, yaw_deg=90.0)[0], position=np.array([0.0, -4.0, 1.2]))
+    uv, depth = side.project(coco[0])
+    assert (depth > 0).all() and np.ptp(uv[:, 0]) < 0.5 * np.ptp(uv[:, 1])
+    kp_side = np.column_stack([uv, np.ones(17)])
+    kp_side[[13, 14, 15, 16]] = kp_side[[14, 13, 16, 15]]
+    assert _legs_swapped(side, coco[0], kp_side) is False
+    blind = crossed.copy()
+    blind[16, 2] = 0.1
+    assert _legs_swapped(cam, coco[0], blind) is None

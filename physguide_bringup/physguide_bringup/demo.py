@@ -133,7 +133,7 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0, frames=None
     # 1. overlay: input keypoints (blue) and the reprojected simulated skeleton (green)
     path = out / 'overlay.mp4'
     writer = None
-    sim_joints, lowest, reprojection = {}, {}, {}
+    sim_joints, lowest, reprojection, swapped = {}, {}, {}, {}
     stamps = []
     for st, img in frames:
         if writer is None:
@@ -156,6 +156,7 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0, frames=None
             status = run['estimator'].get(st)
             if kp is not None and status is not None and status.reason == 'ok':
                 reprojection[st] = _reprojection(now, coco[0], kp)
+                swapped[st] = _legs_swapped(now, coco[0], kp)
             uv, depth = now.project(j[0])
             for a, b in PARENTS_OF_SITES:
                 if depth[a] > 0.1 and depth[b] > 0.1:
@@ -255,6 +256,7 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0, frames=None
             'lowest_mm': float(np.min(list(lowest.values())) * 1000) if lowest else float('nan'),
             'contact_lowest_mm': np.array([lowest[st] * 1000 for st in contact]),
             'reprojection': np.array([v for v in reprojection.values() if np.isfinite(v[0])]).reshape(-1, 2),
+            'legs_swapped': np.array([v for v in swapped.values() if v is not None], bool),
             'frames_drawn': len(stamps)}
 
 
@@ -271,6 +273,30 @@ def _reprojection(camera, coco: np.ndarray, keypoints: np.ndarray, min_confidenc
         return float('nan'), float('nan')
     error = float(np.median(np.linalg.norm(uv[ok] - keypoints[ok, :2], axis=1))) / height
     return error, float(uv[[15, 16], 1].mean() - uv[[1, 2], 1].mean()) / height
+
+
+#: COCO-17 left and right knees and ankles
+LEGS = ((13, 14), (15, 16))
+
+
+def _legs_swapped(camera, coco: np.ndarray, keypoints: np.ndarray, min_confidence: float = 0.5,
+                  margin: float = 0.05):
+    """Whether the simulated body's legs project onto the detections' other legs: the knees and
+    ankles matched side for side lie further from the detections than matched crosswise, by more
+    than ``margin`` of the detected body's height (eyes to ankles) per keypoint on average (legs
+    that cross or overlap in the image are not counted). None without confident eyes, knees and
+    ankles."""
+    uv, depth = camera.project(coco)
+    legs = [k for pair in LEGS for k in pair]
+    if not ((keypoints[[1, 2] + legs, 2] > min_confidence).all() and (depth[legs] > 0.1).all()):
+        return None
+    height = float(keypoints[[15, 16], 1].mean() - keypoints[[1, 2], 1].mean())
+    if height < 1.0:
+        return None
+    dist = lambda a, b: float(np.linalg.norm(uv[a] - keypoints[b, :2]))  # noqa: E731
+    same = sum(dist(left, left) + dist(right, right) for left, right in LEGS)
+    cross = sum(dist(left, right) + dist(right, left) for left, right in LEGS)
+    return (same - cross) / (2 * len(LEGS)) > margin * height
 
 
 def run_demo(out_dir: str | Path = 'build/demo', processes: bool = False, sample: str | Path | None = None,

@@ -273,6 +273,7 @@ def run_video(video: str | Path, out_dir: str | Path = 'build/video', *, height:
                 if '[bag_player]: finished' in ln), None)
     contact = drawn['contact_lowest_mm']
     reproj = drawn['reprojection']
+    swaps = drawn['legs_swapped']
     _log('outputs:')
     for name, path in files.items():
         print(f'  {name:<24} {path}')
@@ -296,6 +297,8 @@ def run_video(video: str | Path, out_dir: str | Path = 'build/video', *, height:
              f'{100 * np.median(reproj[:, 0]):.1f} % of the body\'s height in the image (90 % within '
              f'{100 * np.percentile(reproj[:, 0], 90):.1f} %), the body drawn {np.median(reproj[:, 1]):.2f} times '
              f'the detected height ({len(reproj)} frames)' if len(reproj) else '')
+          + (f'\n  legs swapped against the detections (knees and ankles closer to the other side\'s): '
+             f'{int(swaps.sum())} of {len(swaps)} tracked frames' if len(swaps) else '')
           + f'\n  speed: {playing}{n_in / wall:.1f} frames/s over the whole graph run ({wall:.1f} s, start-up '
           f'included); every frame accounted for: '
           f'{"yes" if missing_detector == 0 and missing_estimator == 0 else "NO"}')
