@@ -257,6 +257,7 @@ def write_outputs(run: dict, humanoid, out: Path, fps: float = 30.0, frames=None
             'contact_lowest_mm': np.array([lowest[st] * 1000 for st in contact]),
             'reprojection': np.array([v for v in reprojection.values() if np.isfinite(v[0])]).reshape(-1, 2),
             'legs_swapped': np.array([v for v in swapped.values() if v is not None], bool),
+            'legs_swapped_frames': [k for k, st in enumerate(stamps) if swapped.get(st)],
             'frames_drawn': len(stamps)}
 
 

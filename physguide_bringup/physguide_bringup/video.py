@@ -298,7 +298,9 @@ def run_video(video: str | Path, out_dir: str | Path = 'build/video', *, height:
              f'{100 * np.percentile(reproj[:, 0], 90):.1f} %), the body drawn {np.median(reproj[:, 1]):.2f} times '
              f'the detected height ({len(reproj)} frames)' if len(reproj) else '')
           + (f'\n  legs swapped against the detections (knees and ankles closer to the other side\'s): '
-             f'{int(swaps.sum())} of {len(swaps)} tracked frames' if len(swaps) else '')
+             f'{int(swaps.sum())} of {len(swaps)} tracked frames'
+             + (f' (frames {", ".join(str(k) for k in drawn["legs_swapped_frames"][:10])}'
+                f'{" ..." if swaps.sum() > 10 else ""})' if swaps.any() else '') if len(swaps) else '')
           + f'\n  speed: {playing}{n_in / wall:.1f} frames/s over the whole graph run ({wall:.1f} s, start-up '
           f'included); every frame accounted for: '
           f'{"yes" if missing_detector == 0 and missing_estimator == 0 else "NO"}')
