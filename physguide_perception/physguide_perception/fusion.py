@@ -50,8 +50,8 @@ class FusionConfig:
     #: the body's orientation: 'blend' (the targets carry theirs, solved with the articulation),
     #: 'ours' (their 3D first rotated onto ours, Kabsch over the fused keypoints: the articulation
     #: alone is blended) or 'apart' (as 'ours', then the body turned about the hips by ``weight``
-    #: of the rotation from ours to theirs)
-    orientation: str = 'blend'
+    #: of the rotation from ours to theirs; the default, chosen on validation: see the README)
+    orientation: str = 'apart'
 
     def validate(self) -> None:
         if not 0.0 <= self.weight <= 1.0:

@@ -115,9 +115,10 @@ def add_arguments(sub) -> None:
                     help='share of the detector\'s 3D keypoints in the final pose of the rows that get them '
                          '(0..1; 0: the encoder input only; default 0.6, the node\'s)')
     ev.add_argument('--landmark-orientation', choices=('blend', 'ours', 'apart'),
-                    help='the body\'s orientation in the blend (the node\'s landmark_orientation): blend (default), '
-                         'ours (the detector\'s 3D rotated onto the estimate first) or apart (as ours, then the '
-                         'body turned by the weight of the rotation between them)')
+                    help='the body\'s orientation in the blend (the node\'s landmark_orientation): blend (the '
+                         'detector\'s, solved with the articulation), ours (the detector\'s 3D rotated onto the '
+                         'estimate first) or apart (the default: as ours, then the body turned by the weight of '
+                         'the rotation between them)')
     ev.add_argument('--root-fit', action='store_true',
                     help='every row moves its final poses across the floor onto their detections '
                          '(the node\'s root_from_keypoints)')
