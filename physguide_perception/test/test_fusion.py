@@ -59,7 +59,8 @@ def test_weight_half_lands_between_and_zero_or_missing_keeps_the_pose(walk):
     lm = _landmarks(theirs)
     lm[1] = np.nan                                     # a frame without 3D
     lm[2, BODY[:7]] = np.nan                           # a frame with too few body keypoints
-    half = fuse_landmarks(est, lm, cam, kin, FusionConfig(weight=0.5, iterations=6))
+    # orientation 'blend': each keypoint's target is the midpoint, orientation included
+    half = fuse_landmarks(est, lm, cam, kin, FusionConfig(weight=0.5, iterations=6, orientation='blend'))
     np.testing.assert_array_equal(half[[1, 2]], est[[1, 2]])
     got = _rel_cam(kin, cam, half)
     for f in (0, 3):
