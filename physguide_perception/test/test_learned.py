@@ -55,6 +55,24 @@ def test_smoke_training_lowers_the_losses_and_exports_with_parity(data, tmp_path
     assert max(diff.values()) <= 1e-4, diff
 
 
+def test_shipped_models_import_back_to_torch_and_export_the_same(tmp_path):
+    pytest.importorskip('torch')
+    from physguide_perception.export import export, import_models
+    from physguide_perception.runtime import DEFAULT_MODELS, MotionModels
+    diff = import_models(DEFAULT_MODELS, tmp_path / 'models')
+    assert set(diff) == {'encoder', 'denoiser'} and max(diff.values()) <= 1e-4, diff
+    shipped = json.loads((DEFAULT_MODELS / 'model.json').read_text())
+    meta = export(tmp_path / 'models', tmp_path / 'onnx')
+    # everything but the files' hashes comes back: architectures, normalization, training summary
+    assert {k: v for k, v in meta.items() if k != 'files'} == {k: v for k, v in shipped.items() if k != 'files'}
+    rng = np.random.default_rng(3)
+    feats, lms = rng.normal(size=(20, 56)), rng.normal(size=(20, 69))
+    a, b = MotionModels(DEFAULT_MODELS), MotionModels(tmp_path / 'onnx')
+    for x, y in zip(a.encode_raw(feats[None].astype(np.float32), lms[None].astype(np.float32)),
+                    b.encode_raw(feats[None].astype(np.float32), lms[None].astype(np.float32))):
+        assert np.abs(x - y).max() < 1e-4
+
+
 def test_shipped_models_run_without_torch():
     code = r'''
 import sys

@@ -1,4 +1,4 @@
-"""``physguide train encoder | denoiser | export``: the networks (needs the training extras)."""
+"""``physguide train encoder | denoiser | export | import``: the networks (needs the training extras)."""
 
 from __future__ import annotations
 
@@ -98,6 +98,24 @@ def cmd_train_export(args) -> int:
     return 0 if max(diff.values()) <= 1e-4 else error('physguide train export', 'parity check failed (> 1e-4)')
 
 
+def cmd_train_import(args) -> int:
+    missing = training_extras('physguide train import')
+    if missing is not None:
+        return missing
+    from physguide_perception.export import import_models
+    from physguide_perception.training import TrainingError
+    if args.models is None:
+        from physguide_perception.runtime import DEFAULT_MODELS
+        args.models = str(DEFAULT_MODELS)
+    try:
+        diff = import_models(args.models, args.out)
+    except (TrainingError, OSError, KeyError) as err:
+        return error('physguide train import', str(err))
+    print(f'wrote {args.out}/encoder.pt, encoder.json, denoiser.pt, denoiser.json from {args.models}; '
+          'torch vs onnxruntime, max abs difference: ' + ', '.join(f'{k} {v:.2e}' for k, v in diff.items()))
+    return 0
+
+
 def add_arguments(sub) -> None:
     """Register the train command(s) on the ``physguide`` subparsers."""
     tsub = add_group(sub, 'train', 'train the encoder and the denoiser, export them to ONNX',
@@ -152,3 +170,12 @@ def add_arguments(sub) -> None:
     tx.add_argument('--out', default='physguide_perception/physguide_perception/models',
                     help='ONNX folder (default: the package\'s shipped models)')
     tx.set_defaults(func=cmd_train_export)
+    ti = tsub.add_parser('import', help='the ONNX models back as torch checkpoints (to train on from them)',
+                         description='Read encoder.onnx, denoiser.onnx and model.json (default: the package\'s '
+                                     'shipped models) and write encoder.pt, denoiser.pt and their summaries to '
+                                     '--out, checked against onnxruntime (fails above 1e-4). Then `physguide train '
+                                     'encoder --init OUT/encoder.pt` trains on from the shipped encoder, and '
+                                     '`physguide train export --models OUT` exports what OUT holds.')
+    ti.add_argument('--models', default=None, help='ONNX folder (default: the package\'s shipped models)')
+    ti.add_argument('--out', '-o', default='build/models_shipped', help='checkpoint folder (default build/models_shipped)')
+    ti.set_defaults(func=cmd_train_import)
