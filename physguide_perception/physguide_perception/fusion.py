@@ -43,6 +43,8 @@ class FusionConfig:
     """How the detector's 3D keypoints are blended into the estimate."""
 
     weight: float = 0.6          #: share of the detector's 3D in each body keypoint's target (0: off, 1: theirs)
+    #: the share along the camera's optical axis, where a single image says least (None: ``weight``)
+    depth_weight: float | None = None
     iterations: int = 3          #: Levenberg-Marquardt steps per frame
     damping: float = 1e-3        #: least damping (m^2 per rad^2): keeps badly determined angles put
     min_keypoints: int = 6       #: body keypoints with finite 3D a frame needs to be fused
@@ -56,6 +58,8 @@ class FusionConfig:
     def validate(self) -> None:
         if not 0.0 <= self.weight <= 1.0:
             raise ValueError(f'fusion weight must be within 0..1, got {self.weight}')
+        if self.depth_weight is not None and not 0.0 <= self.depth_weight <= 1.0:
+            raise ValueError(f'fusion depth weight must be within 0..1, got {self.depth_weight}')
         if self.iterations < 1 or self.damping <= 0:
             raise ValueError('fusion needs iterations >= 1 and damping > 0')
         if self.orientation not in ORIENTATIONS:
@@ -124,7 +128,8 @@ class LandmarkFusion:
             theirs = theirs @ M
             if cfg.orientation == 'apart':           # weight of it, in world axes
                 turn = R.T @ _fraction(M, cfg.weight) @ R
-        target = (ours[keys] + cfg.weight * (theirs[keys] - ours[keys])) @ R   # back to world axes
+        share = np.array([cfg.weight, cfg.weight, cfg.weight if cfg.depth_weight is None else cfg.depth_weight])
+        target = (ours[keys] + share * (theirs[keys] - ours[keys])) @ R   # back to world axes
         nv = self.model.nv
         lam = cfg.damping
 

@@ -72,6 +72,30 @@ def test_weight_half_lands_between_and_zero_or_missing_keeps_the_pose(walk):
     np.testing.assert_array_equal(fuse_landmarks(est, None, cam, kin), est)
 
 
+def test_the_depth_weight_is_the_share_along_the_optical_axis(walk):
+    """weight 1 across the image and 0 along the optical axis: the body keypoints go to the 3D
+    keypoints' x and y (camera axes, relative to the hips) and keep the estimate's depth."""
+    q, cam, kin = walk
+    est, other = q[10], q[30]
+    ours, theirs = _rel_cam(kin, cam, est)[0][BODY], _rel_cam(kin, cam, other)[0]
+    fused = LandmarkFusion(kin, FusionConfig(weight=1.0, depth_weight=0.0, iterations=6, orientation='blend')).frame(
+        est, _landmarks(theirs), cam)
+    got = _rel_cam(kin, cam, fused)[0][BODY]
+    lateral_before = np.linalg.norm(ours[:, :2] - theirs[BODY, :2], axis=-1).mean()
+    lateral_after = np.linalg.norm(got[:, :2] - theirs[BODY, :2], axis=-1).mean()
+    depth_moved = np.abs(got[:, 2] - ours[:, 2]).mean()
+    depth_apart = np.abs(theirs[BODY, 2] - ours[:, 2]).mean()
+    print(f'lateral {1000 * lateral_before:.1f} -> {1000 * lateral_after:.1f} mm; depth moved {1000 * depth_moved:.1f} '
+          f'of {1000 * depth_apart:.1f} mm')
+    assert lateral_after < 0.4 * lateral_before
+    assert depth_moved < 0.4 * depth_apart
+    full = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6, orientation='blend')).frame(
+        est, _landmarks(theirs), cam)
+    assert np.abs(_rel_cam(kin, cam, full)[0][BODY, 2] - ours[:, 2]).mean() > 2 * depth_moved
+    with pytest.raises(ValueError, match='depth weight'):
+        FusionConfig(depth_weight=1.2).validate()
+
+
 def test_the_root_moves_across_the_floor_onto_the_detections(walk):
     """Poses put 0.76 m off their true place across the floor come back onto it from exact
     detections (their own projections), their height untouched; frames with too few keypoints

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+from physguide_perception.fusion import ORIENTATIONS
+
 from .common import data_or_error, error, log_skip, write_json
 
 
@@ -23,6 +25,8 @@ def cmd_eval(args) -> int:
             base = replace(base, root_fit=True)
         if args.landmark_weight is not None:
             base = replace(base, fusion=replace(base.fusion, weight=args.landmark_weight))
+        if args.landmark_depth_weight is not None:
+            base = replace(base, fusion=replace(base.fusion, depth_weight=args.landmark_depth_weight))
         if args.landmark_orientation:
             base = replace(base, fusion=replace(base.fusion, orientation=args.landmark_orientation))
         base.validate()
@@ -114,7 +118,10 @@ def add_arguments(sub) -> None:
     ev.add_argument('--landmark-weight', type=float,
                     help='share of the detector\'s 3D keypoints in the final pose of the rows that get them '
                          '(0..1; 0: the encoder input only; default 0.6, the node\'s)')
-    ev.add_argument('--landmark-orientation', choices=('blend', 'ours', 'apart'),
+    ev.add_argument('--landmark-depth-weight', type=float,
+                    help='the share of the detector\'s 3D along the camera\'s optical axis (0..1; default: '
+                         'the --landmark-weight)')
+    ev.add_argument('--landmark-orientation', choices=ORIENTATIONS,
                     help='the body\'s orientation in the blend (the node\'s landmark_orientation): blend (the '
                          'detector\'s, solved with the articulation), ours (the detector\'s 3D rotated onto the '
                          'estimate first) or apart (the default: as ours, then the body turned by the weight of '
