@@ -45,7 +45,8 @@ motion_estimator:
     seed: 0
     smooth: 2.0             # Gaussian smoothing (frames) of the final window's joint angles before tracking; 0: off
     smooth_root: 8.0        # the same for the root position (the camera's depth jitters most)
-    landmark_weight: 0.6    # share of the detector's 3D keypoints in the final pose (0: encoder input only)
+    landmark_weight: 0.7    # share of the detector's 3D keypoints in the final pose (0: encoder input only)
+    landmark_depth_weight: 0.45   # the same along the camera's optical axis (depth)
     camera_height: 1.5      # camera pose in the world (z up, floor at z = 0) ...
     camera_pitch_deg: 0.0   # ... down positive
     camera_roll_deg: 0.0

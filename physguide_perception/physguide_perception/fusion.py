@@ -9,7 +9,7 @@ keypoints through a learned motion prior), so a blend of the two is better than 
 target of each of the 12 body keypoints (shoulders, elbows, wrists, hips, knees, ankles),
 relative to the midpoint of the hips, is
 
-    target = ours + weight * (detector - ours)        (camera axes)
+    target = ours + w * (detector - ours)        (camera axes; w = (weight, weight, depth_weight))
 
 and the humanoid's pose is moved to it by a few Levenberg-Marquardt steps on its hinge angles
 and root orientation (site Jacobians of mujoco), joint ranges kept. The detector's keypoints
@@ -42,9 +42,12 @@ ORIENTATIONS = ('blend', 'ours', 'apart')
 class FusionConfig:
     """How the detector's 3D keypoints are blended into the estimate."""
 
-    weight: float = 0.6          #: share of the detector's 3D in each body keypoint's target (0: off, 1: theirs)
-    #: the share along the camera's optical axis, where a single image says least (None: ``weight``)
-    depth_weight: float | None = None
+    #: share of the detector's 3D in each body keypoint's target across the image (camera x and y)
+    #: and in the body's turn (orientation 'apart'); 0: off, 1: theirs
+    weight: float = 0.7
+    #: the share along the camera's optical axis (camera z), where one image says least (the
+    #: detector's depth is off most); the defaults were chosen on validation: see the README
+    depth_weight: float = 0.45
     iterations: int = 3          #: Levenberg-Marquardt steps per frame
     damping: float = 1e-3        #: least damping (m^2 per rad^2): keeps badly determined angles put
     min_keypoints: int = 6       #: body keypoints with finite 3D a frame needs to be fused
@@ -58,7 +61,7 @@ class FusionConfig:
     def validate(self) -> None:
         if not 0.0 <= self.weight <= 1.0:
             raise ValueError(f'fusion weight must be within 0..1, got {self.weight}')
-        if self.depth_weight is not None and not 0.0 <= self.depth_weight <= 1.0:
+        if not 0.0 <= self.depth_weight <= 1.0:
             raise ValueError(f'fusion depth weight must be within 0..1, got {self.depth_weight}')
         if self.iterations < 1 or self.damping <= 0:
             raise ValueError('fusion needs iterations >= 1 and damping > 0')
@@ -128,7 +131,7 @@ class LandmarkFusion:
             theirs = theirs @ M
             if cfg.orientation == 'apart':           # weight of it, in world axes
                 turn = R.T @ _fraction(M, cfg.weight) @ R
-        share = np.array([cfg.weight, cfg.weight, cfg.weight if cfg.depth_weight is None else cfg.depth_weight])
+        share = np.array([cfg.weight, cfg.weight, cfg.depth_weight])
         target = (ours[keys] + share * (theirs[keys] - ours[keys])) @ R   # back to world axes
         nv = self.model.nv
         lam = cfg.damping

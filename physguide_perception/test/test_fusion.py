@@ -37,7 +37,8 @@ def test_weight_one_moves_the_pose_onto_the_3d_keypoints(walk):
     est, truth = q[10], q[30]
     target = _rel_cam(kin, cam, truth)[0]
     before = np.linalg.norm(_rel_cam(kin, cam, est)[0][BODY] - target[BODY], axis=-1).mean()
-    fused = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6)).frame(est, _landmarks(target), cam)
+    fused = LandmarkFusion(kin, FusionConfig(weight=1.0, depth_weight=1.0, iterations=6)).frame(
+        est, _landmarks(target), cam)
     after = np.linalg.norm(_rel_cam(kin, cam, fused)[0][BODY] - target[BODY], axis=-1).mean()
     print(f'body keypoints from the 3D ones: {1000 * before:.1f} mm before, {1000 * after:.1f} mm after')
     assert before > 0.03 and after < 0.25 * before
@@ -60,7 +61,8 @@ def test_weight_half_lands_between_and_zero_or_missing_keeps_the_pose(walk):
     lm[1] = np.nan                                     # a frame without 3D
     lm[2, BODY[:7]] = np.nan                           # a frame with too few body keypoints
     # orientation 'blend': each keypoint's target is the midpoint, orientation included
-    half = fuse_landmarks(est, lm, cam, kin, FusionConfig(weight=0.5, iterations=6, orientation='blend'))
+    half = fuse_landmarks(est, lm, cam, kin,
+                          FusionConfig(weight=0.5, depth_weight=0.5, iterations=6, orientation='blend'))
     np.testing.assert_array_equal(half[[1, 2]], est[[1, 2]])
     got = _rel_cam(kin, cam, half)
     for f in (0, 3):
@@ -89,7 +91,7 @@ def test_the_depth_weight_is_the_share_along_the_optical_axis(walk):
           f'of {1000 * depth_apart:.1f} mm')
     assert lateral_after < 0.4 * lateral_before
     assert depth_moved < 0.4 * depth_apart
-    full = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6, orientation='blend')).frame(
+    full = LandmarkFusion(kin, FusionConfig(weight=1.0, depth_weight=1.0, iterations=6, orientation='blend')).frame(
         est, _landmarks(theirs), cam)
     assert np.abs(_rel_cam(kin, cam, full)[0][BODY, 2] - ours[:, 2]).mean() > 2 * depth_moved
     with pytest.raises(ValueError, match='depth weight'):
@@ -141,21 +143,23 @@ def test_aligned_the_blend_keeps_the_estimates_orientation_and_moves_the_articul
         ref = 0.5 * (ours[5] + ours[6])
         return np.degrees(np.arccos(up @ ref / np.linalg.norm(up) / np.linalg.norm(ref)))
     leaning = _landmarks(ours @ lean.T)
-    plain = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6)).frame(est, leaning, cam)
-    aligned = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6, orientation='ours')).frame(est, leaning, cam)
+    plain = LandmarkFusion(kin, FusionConfig(weight=1.0, depth_weight=1.0, iterations=6)).frame(est, leaning, cam)
+    aligned = LandmarkFusion(kin, FusionConfig(weight=1.0, depth_weight=1.0, iterations=6, orientation='ours')).frame(
+        est, leaning, cam)
     assert torso_tilt(plain) > 15.0
     assert torso_tilt(aligned) < 1.0
     np.testing.assert_allclose(aligned, est, atol=1e-6)
     # another pose, leaning: its articulation comes, its lean does not
     theirs = _rel_cam(kin, cam, other)[0]
-    fused = LandmarkFusion(kin, FusionConfig(weight=1.0, iterations=6, orientation='ours')).frame(
+    fused = LandmarkFusion(kin, FusionConfig(weight=1.0, depth_weight=1.0, iterations=6, orientation='ours')).frame(
         est, _landmarks(theirs @ lean.T), cam)
     from physguide_physics.metrics import pa_mpjpe
     before = pa_mpjpe(ours[None, BODY], theirs[None, BODY])
     after = pa_mpjpe(_rel_cam(kin, cam, fused)[:, BODY], theirs[None, BODY])
     assert after < 0.5 * before
     assert torso_tilt(fused) < 0.5 * torso_tilt(plain)
-    half = LandmarkFusion(kin, FusionConfig(weight=0.5, iterations=6, orientation='apart')).frame(est, leaning, cam)
+    half = LandmarkFusion(kin, FusionConfig(weight=0.5, depth_weight=0.5, iterations=6, orientation='apart')).frame(
+        est, leaning, cam)
     assert abs(torso_tilt(half) - 12.5) < 1.0
     _, c0 = kin(est[None])
     _, c1 = kin(half[None])

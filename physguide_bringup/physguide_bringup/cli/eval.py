@@ -117,10 +117,10 @@ def add_arguments(sub) -> None:
     ev.add_argument('--smooth-root', type=float, help='smoothing of the root position, frames (default 8)')
     ev.add_argument('--landmark-weight', type=float,
                     help='share of the detector\'s 3D keypoints in the final pose of the rows that get them '
-                         '(0..1; 0: the encoder input only; default 0.6, the node\'s)')
+                         'across the image (0..1; 0: the encoder input only; default 0.7, the node\'s)')
     ev.add_argument('--landmark-depth-weight', type=float,
-                    help='the share of the detector\'s 3D along the camera\'s optical axis (0..1; default: '
-                         'the --landmark-weight)')
+                    help='the share of the detector\'s 3D along the camera\'s optical axis (0..1; default '
+                         '0.45, the node\'s)')
     ev.add_argument('--landmark-orientation', choices=ORIENTATIONS,
                     help='the body\'s orientation in the blend (the node\'s landmark_orientation): blend (the '
                          'detector\'s, solved with the articulation), ours (the detector\'s 3D rotated onto the '

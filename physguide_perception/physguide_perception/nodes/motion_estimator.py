@@ -24,7 +24,8 @@ The detector's own 3D keypoints (``keypoints/world``, physguide_msgs/Keypoints3D
 world landmarks from ``keypoint_detector``) go into the encoder beside the 2D keypoints of the
 same stamp when ``world_keypoints`` is true and the models take them (the shipped ones do), and
 are blended into each final pose before tracking (``landmark_weight``: their share in each body
-keypoint relative to the hips, :mod:`physguide_perception.fusion`; models without a 3D input
+keypoint relative to the hips across the image, ``landmark_depth_weight`` along the optical axis,
+:mod:`physguide_perception.fusion`; models without a 3D input
 still get the blend); a frame waits at most ``world_wait_s`` for its 3D once that topic has been
 seen, and a frame without them is estimated from 2D alone (a bag without the topic works as
 before).
@@ -285,7 +286,12 @@ class MotionEstimatorNode(CheckedParameters, Node):
                         '(models with a 3D input) and blended into the pose (landmark_weight)', **ro))
         d('landmark_weight', e.fusion.weight, ParameterDescriptor(
             description='share of the detector\'s 3D keypoints in each body keypoint of the final pose (relative '
-                        'to the hips; the pose is moved there before tracking); 0: only the encoder sees them',
+                        'to the hips, across the image; the pose is moved there before tracking); 0: only the '
+                        'encoder sees them',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)], **ro))
+        d('landmark_depth_weight', e.fusion.depth_weight, ParameterDescriptor(
+            description='the same share along the camera\'s optical axis (depth), where the detector\'s 3D is '
+                        'off most',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)], **ro))
         d('landmark_orientation', e.fusion.orientation, ParameterDescriptor(
             description='the body\'s orientation in the blend: blend (the detector\'s, solved with the '
@@ -311,6 +317,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
                                    smooth_root=float(gp('smooth_root')),
                                    min_frames=int(gp('min_frames')), min_keypoints=int(gp('min_keypoints')),
                                    fusion=replace(e.fusion, weight=float(gp('landmark_weight')),
+                                                  depth_weight=float(gp('landmark_depth_weight')),
                                                   orientation=str(gp('landmark_orientation'))),
                                    root_fit=bool(gp('root_from_keypoints')),
                                    sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient')),
