@@ -6,7 +6,8 @@ graph:
   name: physguide_replay
   namespace: ""
   stop_when_finished: [bag_player]   # stop once the bag has been played ...
-  drain_s: 1.5                       # ... and the last outputs had time to arrive
+  drain_s: 3.5                       # ... and the last outputs had time to arrive (a reliable writer resends
+                                     # a lost last sample at its next heartbeat: every 3 s in Fast DDS)
   nodes:
     - name: bag_recorder
       executable: bag_recorder

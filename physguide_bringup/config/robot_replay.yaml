@@ -5,7 +5,7 @@ graph:
   name: physguide_robot_replay
   namespace: ""
   stop_when_finished: [bag_player]
-  drain_s: 1.5
+  drain_s: 3.5                       # longer than Fast DDS's 3 s heartbeat (see replay.yaml)
   nodes:
     - name: bag_recorder
       executable: bag_recorder
