@@ -122,66 +122,29 @@ def import_models(onnx_dir: str | Path, out_dir: str | Path) -> dict:
     ``denoiser.onnx``, as :func:`export` writes them; default the package's shipped models) back as
     torch checkpoints in ``out_dir`` (``encoder.pt``, ``denoiser.pt`` and their summaries), so that
     training can start from them (``physguide train encoder --init``) and a model made of a new
-    encoder and the old denoiser can be exported. Returns the max absolute differences of the torch
-    and onnxruntime outputs on :func:`fixed_inputs` (the import fails above 1e-4)."""
-    return {**import_encoder(onnx_dir, out_dir), **import_denoiser(onnx_dir, out_dir)}
-
-
-def import_denoiser(onnx_dir: str | Path, out_dir: str | Path) -> dict:
-    """The denoiser of an ONNX model folder back as ``<out>/denoiser.pt`` and ``denoiser.json``
-    (see :func:`import_models`)."""
-    import onnx
-    from .diffusion import SchedulerConfig
-    from .models import Denoiser, DenoiserConfig
-    from .runtime import MotionModels
-    from .training import DenoiserTrainConfig, TrainingError, _jsonable
+    encoder and the old denoiser can be exported. Returns :func:`parity` of the checkpoints against
+    the ONNX files; above 1e-4 the checkpoints are removed and the import fails."""
+    from .training import TrainingError
     src, out = Path(onnx_dir), Path(out_dir)
     meta = json.loads((src / 'model.json').read_text())
-    cfg = DenoiserConfig(**{**meta['denoiser'], 'dilations': tuple(meta['denoiser']['dilations'])})
-    model = onnx.load(str(src / 'denoiser.onnx'))
-    w = _onnx_weights(model)
-    denoiser = Denoiser(cfg)
-    wanted = denoiser.state_dict()
-    state = {k: w[k] for k in wanted if k in w}
-    # the linear layers exported as MatMul keep no name: in the order of the graph
-    unnamed = [k for k in ('feat.weight', 'inp.weight', 'out.1.weight') if k not in state]
-    matmuls = [n.input[1] for n in model.graph.node if n.op_type == 'MatMul' and n.input[1] in w]
-    if len(matmuls) != len(unnamed) or any(k not in state for k in wanted if k not in unnamed):
-        raise TrainingError(f'{src / "denoiser.onnx"}: not the denoiser of this version')
-    state.update({k: w[m].T for k, m in zip(unnamed, matmuls)})
-    denoiser.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in state.items()})
-    denoiser.eval()
-    x = fixed_inputs()
-    with torch.no_grad():
-        x0 = denoiser(torch.from_numpy(x['x_t']), torch.from_numpy(x['t']), torch.from_numpy(x['condition']))
-    diff = float(np.abs(x0.numpy() - MotionModels(src).denoise_raw(x['x_t'], x['t'], x['condition'])).max())
-    if not diff <= 1e-4:
-        raise TrainingError(f'{src / "denoiser.onnx"}: the imported denoiser differs from onnxruntime by {diff:.2e}')
-    trained = meta.get('training', {}).get('denoiser', {})
-    train = DenoiserTrainConfig(window=int(meta['window']), scheduler=SchedulerConfig(**meta['scheduler']),
-                                **{k: trained[k] for k in ('seed', 'epochs', 'cache_windows') if k in trained})
-    summary = {'model': _jsonable(cfg), 'train': _jsonable(train), 'imported_from': str(src),
-               **{k: trained[k] for k in ('cache_windows', 'cache_success_rate', 'cache_seconds', 'seconds')
-                  if k in trained},
-               'final': {'val_mpjpe_mm': trained.get('val_mpjpe_mm', float('nan'))}}
     out.mkdir(parents=True, exist_ok=True)
-    torch.save({'state_dict': denoiser.state_dict(), 'config': _jsonable(cfg)}, out / 'denoiser.pt')
-    (out / 'denoiser.json').write_text(json.dumps(summary, indent=1))
-    return {'denoiser': diff}
+    _import_encoder(src, meta, out)
+    _import_denoiser(src, meta, out)
+    diff = parity(out, src)
+    if not max(diff.values()) <= 1e-4:
+        for name in ('encoder', 'denoiser'):
+            for suffix in ('.pt', '.json'):
+                (out / f'{name}{suffix}').unlink(missing_ok=True)
+        raise TrainingError(f'{src}: the imported networks differ from onnxruntime: '
+                            + ', '.join(f'{k} {v:.2e}' for k, v in diff.items()))
+    return diff
 
 
-def import_encoder(onnx_dir: str | Path, out_dir: str | Path) -> dict:
-    """The encoder of an ONNX model folder (``model.json`` and ``encoder.onnx``, as :func:`export`
-    writes them; default the package's shipped models) back as a torch checkpoint
-    ``<out>/encoder.pt`` and ``encoder.json``, so that training can start from it (``physguide
-    train encoder --init``). Returns the max absolute difference of the torch and onnxruntime
-    outputs on :func:`fixed_inputs` (the import fails above 1e-4)."""
+def _import_encoder(src: Path, meta: dict, out: Path) -> None:
+    """The encoder of an ONNX model folder as ``<out>/encoder.pt`` and ``encoder.json``."""
     import onnx
     from .models import Encoder, EncoderConfig
-    from .runtime import MotionModels
-    from .training import TrainingError, _jsonable, EncoderTrainConfig
-    src, out = Path(onnx_dir), Path(out_dir)
-    meta = json.loads((src / 'model.json').read_text())
+    from .training import EncoderTrainConfig, TrainingError, _jsonable
     cfg = EncoderConfig(**meta['encoder'])
     model = onnx.load(str(src / 'encoder.onnx'))
     w = _onnx_weights(model)
@@ -202,22 +165,42 @@ def import_encoder(onnx_dir: str | Path, out_dir: str | Path) -> dict:
             state[f'gru.bias_hh_l{layer}{suffix}'] = _gru_torch(B[d, h3:])
     encoder = Encoder(cfg)
     encoder.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in state.items()})
-    encoder.eval()
-    x = fixed_inputs()
-    with torch.no_grad():
-        inputs = encoder_inputs(encoder, x)
-        mean, log_std = encoder(*inputs)
-    o_mean, o_log_std = MotionModels(src).encode_raw(*(t.numpy() for t in inputs))
-    diff = max(float(np.abs(mean.numpy() - o_mean).max()), float(np.abs(log_std.numpy() - o_log_std).max()))
-    if not diff <= 1e-4:
-        raise TrainingError(f'{src / "encoder.onnx"}: the imported encoder differs from onnxruntime by {diff:.2e}')
     trained = meta.get('training', {}).get('encoder', {})
-    train = EncoderTrainConfig(window=int(meta['window']), **{k: trained[k] for k in ('seed', 'epochs') if k in trained})
+    train = EncoderTrainConfig(window=int(meta['window']),
+                               **{k: trained[k] for k in ('seed', 'epochs') if k in trained})
     summary = {'model': _jsonable(cfg), 'train': _jsonable(train),
                'mean': meta['mean'], 'std': meta['std'], 'imported_from': str(src),
                **{k: trained[k] for k in ('train_clips', 'train_frames', 'train_windows', 'seconds') if k in trained},
                'final': {'val_mpjpe_mm': trained.get('val_mpjpe_mm', float('nan'))}}
-    out.mkdir(parents=True, exist_ok=True)
     torch.save({'state_dict': encoder.state_dict(), 'config': _jsonable(cfg)}, out / 'encoder.pt')
     (out / 'encoder.json').write_text(json.dumps(summary, indent=1))
-    return {'encoder': diff}
+
+
+def _import_denoiser(src: Path, meta: dict, out: Path) -> None:
+    """The denoiser of an ONNX model folder as ``<out>/denoiser.pt`` and ``denoiser.json``."""
+    import onnx
+    from .diffusion import SchedulerConfig
+    from .models import Denoiser, DenoiserConfig
+    from .training import DenoiserTrainConfig, TrainingError, _jsonable
+    cfg = DenoiserConfig(**{**meta['denoiser'], 'dilations': tuple(meta['denoiser']['dilations'])})
+    model = onnx.load(str(src / 'denoiser.onnx'))
+    w = _onnx_weights(model)
+    denoiser = Denoiser(cfg)
+    wanted = denoiser.state_dict()
+    state = {k: w[k] for k in wanted if k in w}
+    # the linear layers exported as MatMul keep no name: in the order of the graph
+    unnamed = [k for k in ('feat.weight', 'inp.weight', 'out.1.weight') if k not in state]
+    matmuls = [n.input[1] for n in model.graph.node if n.op_type == 'MatMul' and n.input[1] in w]
+    if len(matmuls) != len(unnamed) or any(k not in state for k in wanted if k not in unnamed):
+        raise TrainingError(f'{src / "denoiser.onnx"}: not the denoiser of this version')
+    state.update({k: w[m].T for k, m in zip(unnamed, matmuls)})
+    denoiser.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in state.items()})
+    trained = meta.get('training', {}).get('denoiser', {})
+    train = DenoiserTrainConfig(window=int(meta['window']), scheduler=SchedulerConfig(**meta['scheduler']),
+                                **{k: trained[k] for k in ('seed', 'epochs', 'cache_windows') if k in trained})
+    summary = {'model': _jsonable(cfg), 'train': _jsonable(train), 'imported_from': str(src),
+               **{k: trained[k] for k in ('cache_windows', 'cache_success_rate', 'cache_seconds', 'seconds')
+                  if k in trained},
+               'final': {'val_mpjpe_mm': trained.get('val_mpjpe_mm', float('nan'))}}
+    torch.save({'state_dict': denoiser.state_dict(), 'config': _jsonable(cfg)}, out / 'denoiser.pt')
+    (out / 'denoiser.json').write_text(json.dumps(summary, indent=1))

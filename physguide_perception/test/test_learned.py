@@ -60,7 +60,7 @@ def test_shipped_models_import_back_to_torch_and_export_the_same(tmp_path):
     from physguide_perception.export import export, import_models
     from physguide_perception.runtime import DEFAULT_MODELS, MotionModels
     diff = import_models(DEFAULT_MODELS, tmp_path / 'models')
-    assert set(diff) == {'encoder', 'denoiser'} and max(diff.values()) <= 1e-4, diff
+    assert set(diff) == {'encoder_mean', 'encoder_log_std', 'denoiser_x0'} and max(diff.values()) <= 1e-4, diff
     shipped = json.loads((DEFAULT_MODELS / 'model.json').read_text())
     meta = export(tmp_path / 'models', tmp_path / 'onnx')
     # everything but the files' hashes comes back: architectures, normalization, training summary
