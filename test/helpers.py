@@ -159,8 +159,8 @@ def on(topic):
             reasons[topic][msg.reason] += 1
     return cb
 
-for topic, msgtype in spec['count'].items():
-    node.create_subscription(message_class(msgtype), topic, on(topic), qos)
+subs = {topic: node.create_subscription(message_class(msgtype), topic, on(topic), qos)
+        for topic, msgtype in spec['count'].items()}
 msgs = list(read_messages(spec['bag'], list(spec['play'])))
 types = {m.topic: m.msgtype for m in msgs}
 pubs = {t: node.create_publisher(message_class(types[t]), out, qos) for t, out in spec['play'].items()}
@@ -168,7 +168,11 @@ deadline = time.monotonic() + 60
 for t, n in spec.get('subscribers', {}).items():
     while pubs[t].get_subscription_count() < n and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)
-time.sleep(1.0)                       # the outputs' subscriptions are matched meanwhile
+# every output counted must be matched before the first input, or its first message is lost
+# (a node answers its first frame at once; a fixed wait was too short on a busy machine)
+while any(sub.get_publisher_count() < 1 for sub in subs.values()) and time.monotonic() < deadline:
+    rclpy.spin_once(node, timeout_sec=0.05)
+time.sleep(1.0)                       # and the publishers' side of those matches settles
 period = 1.0 / spec.get('rate_hz', 30.0)
 for m in msgs:
     pubs[m.topic].publish(deserialize_message(m.data, message_class(m.msgtype)))
@@ -195,7 +199,8 @@ rclpy.shutdown()
 def feed_and_count(bag, play: dict, count: dict, done: dict, clock_topic: str, subscribers: dict | None = None,
                    rate_hz: float = 30.0, timeout: float = 90.0) -> dict:
     """From a separate process: publish the bag's ``play`` topics (bag topic -> graph topic) once
-    ``subscribers`` (bag topic -> number) are matched, one ``clock_topic`` message per 1/rate_hz s,
+    ``subscribers`` (bag topic -> number) are matched and every ``count`` topic has a publisher
+    matched (at most 60 s of waiting in all), one ``clock_topic`` message per 1/rate_hz s,
     and count the messages on ``count`` (topic -> type) until ``done`` (topic -> number) is reached
     and 2 s pass without a message (or ``timeout``). Returns counts, unique stamps and the statuses'
     reasons per topic."""
