@@ -47,6 +47,8 @@ motion_estimator:
     smooth_root: 8.0        # the same for the root position (the camera's depth jitters most)
     landmark_weight: 0.7    # share of the detector's 3D keypoints in the final pose (0: encoder input only)
     landmark_depth_weight: 0.45   # the same along the camera's optical axis (depth)
+    ground_reference: true  # move each window onto the floor before tracking (its lowest points)
+    ground_quantile: 0.2    # the window's floor level: this quantile of its frames' lowest points
     camera_height: 1.5      # camera pose in the world (z up, floor at z = 0) ...
     camera_pitch_deg: 0.0   # ... down positive
     camera_roll_deg: 0.0

@@ -34,6 +34,7 @@ from .diffusion import MotionScheduler
 from .features import VALID, observation_features
 from .fusion import FusionConfig, LandmarkFusion, fit_root_to_keypoints
 from .keypoints import MIN_KEYPOINTS
+from .grounding import ground_to_floor
 from .guidance import GRAD_DIM, condition, reprojection_gradient
 from .motion import SCALE, Kinematics, MotionCodec
 from .runtime import MotionModels
@@ -191,6 +192,9 @@ class EstimatorConfig:
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)  #: blending of the detector's 3D keypoints
                               #: into each final window (:mod:`.fusion`; only where frames have them)
+    ground: bool = True       #: move each window's kinematic poses (the final ones and those the guidance
+                              #: tracks) onto the floor before tracking (:func:`.grounding.ground_to_floor`)
+    ground_quantile: float = 0.2  #: the window's floor level: this quantile of its frames' lowest points
     root_fit: bool = False    #: move each final pose across the floor to where it projects best onto its
                               #: detections (:func:`.fusion.fit_root_to_keypoints`), before smoothing
 
@@ -204,6 +208,8 @@ class EstimatorConfig:
             raise ValueError(f'min_keypoints ({self.min_keypoints}) must be within 1..17')
         if not 0 <= self.min_frames <= self.window:
             raise ValueError(f'min_frames ({self.min_frames}) must be within 0..window ({self.window})')
+        if not 0.0 <= self.ground_quantile <= 1.0:
+            raise ValueError(f'ground_quantile ({self.ground_quantile}) must be within 0..1')
         self.fusion.validate()
 
 
@@ -382,7 +388,16 @@ class SlidingWindowEstimator:
                 q[:first_open] = self._committed_kin[len(self._committed_kin) - first_open:]
             return smooth_motion(q, c.smooth, c.smooth_root)
 
+        detected = feats[:, VALID] > 0
+
+        def ground(qpos):
+            if not c.ground:
+                return qpos
+            _, _, lowest = self.kinematics(qpos, lowest=True)
+            return ground_to_floor(qpos, lowest, detected, c.ground_quantile)
+
         def track(qpos):
+            qpos = ground(qpos)
             if self._inflight is not None:
                 # sent now, simulated after the commit under way (the backend answers in order);
                 # the tracked history includes that commit
@@ -404,6 +419,7 @@ class SlidingWindowEstimator:
         if c.root_fit:
             decoded[first_open:] = fit_root_to_keypoints(decoded[first_open:], kp_norm[first_open:], self.camera,
                                                          self.kinematics, min_keypoints=c.min_keypoints)
+        decoded = ground(decoded)
         kin = joined(decoded)[first_open:]
         rec = {'stamps': list(stamps[:commit]), 'kin': [kin[k] for k in range(commit)],
                'detected': [bool(feats[first_open + k, VALID] > 0) for k in range(commit)]}

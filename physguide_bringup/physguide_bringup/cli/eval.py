@@ -23,6 +23,10 @@ def cmd_eval(args) -> int:
                                                                 ('window', args.window)) if v is not None})
         if args.root_fit:
             base = replace(base, root_fit=True)
+        if args.no_ground:
+            base = replace(base, ground=False)
+        if args.ground_quantile is not None:
+            base = replace(base, ground_quantile=args.ground_quantile)
         if args.landmark_weight is not None:
             base = replace(base, fusion=replace(base.fusion, weight=args.landmark_weight))
         if args.landmark_depth_weight is not None:
@@ -129,6 +133,12 @@ def add_arguments(sub) -> None:
     ev.add_argument('--root-fit', action='store_true',
                     help='every row moves its final poses across the floor onto their detections '
                          '(the node\'s root_from_keypoints)')
+    ev.add_argument('--no-ground', action='store_true',
+                    help='every row tracks its kinematic poses where the estimate put them, not moved onto the '
+                         'floor first (the node\'s ground_reference false)')
+    ev.add_argument('--ground-quantile', type=float,
+                    help='the floor level of a window: this quantile of its frames\' lowest points (0..1; '
+                         'default 0.2; the node\'s ground_quantile)')
     ev.add_argument('--cameras', default='users', choices=('users', 'tripod', 'handheld', 'elevated', 'low', 'classic'),
                     help='synthetic cameras: users\' cameras of every kind (portrait and landscape, 480p to 4K, '
                     '20 to 90 degrees), one kind of viewpoint, or classic (640x480, 45 to 75 degrees, 0.5 to 2 m '

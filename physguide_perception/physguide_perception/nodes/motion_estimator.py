@@ -298,6 +298,14 @@ class MotionEstimatorNode(CheckedParameters, Node):
                         'articulation), ours (its 3D rotated onto the estimate first: the articulation alone is '
                         'blended) or apart (as ours, then the body turned by landmark_weight of the rotation '
                         'between the two)', **ro))
+        d('ground_reference', e.ground, ParameterDescriptor(
+            description='move each window\'s kinematic poses up or down onto the floor (z = 0) before they are '
+                        'tracked, so that the character can follow them: a single camera\'s depth error '
+                        'makes an estimate float or sink', **ro))
+        d('ground_quantile', e.ground_quantile, ParameterDescriptor(
+            description='the floor level of a window for ground_reference: this quantile of its frames\' '
+                        'lowest points (0: the lowest frame)',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)], **ro))
         d('root_from_keypoints', e.root_fit, ParameterDescriptor(
             description='move each final pose across the floor (its height kept) to where it projects best onto '
                         'its detections, before smoothing and tracking', **ro))
@@ -320,6 +328,8 @@ class MotionEstimatorNode(CheckedParameters, Node):
                                                   depth_weight=float(gp('landmark_depth_weight')),
                                                   orientation=str(gp('landmark_orientation'))),
                                    root_fit=bool(gp('root_from_keypoints')),
+                                   ground=bool(gp('ground_reference')),
+                                   ground_quantile=float(gp('ground_quantile')),
                                    sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient')),
                                                          start=float(gp('start'))))
         self.cfg.validate()

@@ -1,0 +1,92 @@
+"""Putting a window's kinematic poses on the floor (physguide_perception.grounding; ROS-free, real
+mujoco kinematics of the sample walk's humanoid), and the estimator doing it before it tracks."""
+
+import numpy as np
+import pytest
+
+from physguide_perception.grounding import ground_to_floor
+from physguide_perception.motion import Kinematics
+
+from walk_sample import load_sample_walk, load_sample_walk_qpos
+
+
+@pytest.fixture(scope='module')
+def walk():
+    _, _, cam, hum = load_sample_walk()
+    kin = Kinematics(hum)
+    return load_sample_walk_qpos(hum), cam, kin
+
+
+def _lowest(kin, q):
+    return kin(q, lowest=True)[2]
+
+
+@pytest.mark.parametrize('lift', [0.25, -0.15])
+def test_a_floating_or_sunken_window_comes_onto_the_floor(walk, lift):
+    """The walk's 16 frames lifted (or sunk) by ``lift``: after grounding (quantile 0: the lowest
+    frame) the window's lowest point is on the floor, every frame moved by the same height, the
+    pose and the place across the floor left alone; the walk's own heights come back."""
+    q, cam, kin = walk
+    win = q[20:36].copy()
+    own = _lowest(kin, win)
+    win[:, 2] += lift
+    low = _lowest(kin, win)
+    out = ground_to_floor(win, low, quantile=0.0)
+    after = _lowest(kin, out)
+    print(f'lift {lift:+.2f} m: lowest {1000 * low.min():.1f} -> {1000 * after.min():.1f} mm '
+          f'(the walk itself {1000 * own.min():.1f})')
+    assert abs(after.min()) < 1e-9
+    np.testing.assert_allclose(out[:, 2] - win[:, 2], -low.min(), atol=1e-12)
+    np.testing.assert_array_equal(out[:, :2], win[:, :2])
+    np.testing.assert_array_equal(out[:, 3:], win[:, 3:])
+    np.testing.assert_allclose(after - own, -own.min(), atol=1e-9)
+
+
+def test_quantile_counted_frames_and_nothing_to_count(walk):
+    """The floor level is the quantile of the counted frames' lowest points; frames not counted
+    (no detection) or without a finite height do not set it; nothing counted: unchanged."""
+    q, _, _ = walk
+    win = q[20:36].copy()
+    low = np.linspace(0.0, 0.15, len(win))
+    use = np.ones(len(win), bool)
+    use[:4] = False
+    out = ground_to_floor(win, low, use=use, quantile=0.5)
+    np.testing.assert_allclose(out[:, 2] - win[:, 2], -np.median(low[4:]))
+    low_nan = low.copy()
+    low_nan[4] = np.nan
+    np.testing.assert_allclose(ground_to_floor(win, low_nan, use=use, quantile=0.0)[:, 2] - win[:, 2], -low[5])
+    np.testing.assert_array_equal(ground_to_floor(win, low, use=np.zeros(len(win), bool)), win)
+    with pytest.raises(ValueError, match='quantile'):
+        ground_to_floor(win, low, quantile=1.5)
+
+
+@pytest.mark.parametrize('raise_by', [0.0, 0.4])
+def test_the_estimator_puts_its_windows_on_the_floor(walk, raise_by):
+    """The shipped networks on the sample walk's detections (denoised, T=5, without physics and so
+    unguided), the camera believed
+    ``raise_by`` higher than it is (a wrong camera height parameter lifts the whole estimate):
+    grounded, the kinematic poses' lowest point sits on the floor (median within 2 cm, the floor
+    level being a low quantile of each window); not grounded, it floats by about the error."""
+    from dataclasses import replace
+
+    from physguide_perception.runtime import MotionModels
+    from physguide_perception.sampling import EstimatorConfig, SamplerConfig, SlidingWindowEstimator
+    kps, _, cam, hum = load_sample_walk()
+    believed = replace(cam, position=cam.position + np.array([0.0, 0.0, raise_by]))
+    kin = Kinematics(hum)
+    models = MotionModels()
+    medians = {}
+    for ground in (True, False):
+        est = SlidingWindowEstimator(models, hum, believed, EstimatorConfig(physics=False, ground=ground, sampler=SamplerConfig(5, 0)), seed=0)
+        est.reset()
+        frames = []
+        for f in range(len(kps)):
+            frames += est.push(f, kps[f])
+        frames += est.flush()
+        q = np.array([fr.kinematic for fr in frames if fr.kinematic is not None and fr.status == 'ok'])
+        medians[ground] = float(np.median(_lowest(kin, q)))
+    print(f'camera {raise_by:.1f} m higher than believed: lowest point median {1000 * medians[True]:.1f} mm '
+          f'grounded, {1000 * medians[False]:.1f} mm not')
+    assert abs(medians[True]) < 0.02
+    if raise_by:
+        assert medians[False] > 0.5 * raise_by
