@@ -393,7 +393,9 @@ class SlidingWindowEstimator:
         def ground(qpos):
             if not c.ground:
                 return qpos
-            _, _, lowest = self.kinematics(qpos, lowest=True)
+            # the floor level of the window smoothed as its final poses are: an encoder sample's poses
+            # jump from frame to frame, and the level of the raw ones is that of the lowest jumps
+            _, _, lowest = self.kinematics(smooth_motion(qpos, c.smooth, c.smooth_root), lowest=True)
             return ground_to_floor(qpos, lowest, detected, c.ground_quantile)
 
         def track(qpos):
