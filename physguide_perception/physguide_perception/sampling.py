@@ -33,8 +33,8 @@ from physguide_physics.camera import Camera
 from .diffusion import MotionScheduler
 from .features import VALID, observation_features
 from .fusion import FusionConfig, LandmarkFusion, fit_root_to_keypoints
-from .keypoints import MIN_KEYPOINTS
 from .grounding import ground_to_floor
+from .keypoints import MIN_KEYPOINTS
 from .guidance import GRAD_DIM, condition, reprojection_gradient
 from .motion import SCALE, Kinematics, MotionCodec
 from .runtime import MotionModels
