@@ -253,8 +253,11 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
     for kind in sorted({r['camera']['kind'] for r in results}):
         part = [r for r in results if r['camera']['kind'] == kind]
         by_camera[kind] = {'clips': len(part), 'rows': {row.name: _aggregate(part, row) for row in rows}}
+    # every clip's own figures, to find the clips a row does badly on
+    per_clip = {r['clip']: {row.name: _aggregate([r], row) for row in rows} for r in results}
     report = {'split': split, 'clips': [r['clip'] for r in results], 'seed': seed, 'cameras': cameras, 'fps': fps,
-              'rows': table, 'activities': by_activity, 'activity_of': group_of, 'camera_kinds': by_camera,
+              'rows': table, 'per_clip': per_clip, 'activities': by_activity, 'activity_of': group_of,
+              'camera_kinds': by_camera,
               'camera_of': {r['clip']: r['camera'] for r in results},
               'estimator': {'window': rows[0].config.window, 'stride': rows[0].config.stride,
                             'lookahead': rows[0].config.lookahead, 'min_frames': rows[0].config.min_frames,

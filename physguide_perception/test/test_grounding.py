@@ -63,8 +63,8 @@ def test_quantile_counted_frames_and_nothing_to_count(walk):
 @pytest.mark.parametrize('raise_by', [0.0, 0.4])
 def test_the_estimator_puts_its_windows_on_the_floor(walk, raise_by):
     """The shipped networks on the sample walk's detections (denoised, T=5, without physics and so
-    unguided), the camera believed
-    ``raise_by`` higher than it is (a wrong camera height parameter lifts the whole estimate):
+    unguided), the camera believed ``raise_by`` higher than it is (a wrong camera height parameter
+    lifts the whole estimate):
     grounded, the kinematic poses' lowest point sits on the floor (median within 2 cm, the floor
     level being a low quantile of each window); not grounded, it floats by about the error."""
     from dataclasses import replace

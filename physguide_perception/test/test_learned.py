@@ -208,6 +208,12 @@ def test_eval_command_scores_any_mocap_folder(tmp_path):
     assert [r['row'] for r in report['rows']] == ['encoder sample', 'encoder + tracking (post-processing)']
     assert report['rows'][0]['frames'] > 60 and len(report['clips']) == 1
     assert np.isnan(report['rows'][0]['success']) and 0 <= report['rows'][1]['success'] <= 1
+    # one clip: its own figures are the table's
+    (clip, rows), = report['per_clip'].items()
+    assert clip == report['clips'][0]
+    for row in report['rows']:
+        assert rows[row['row']]['pa_mpjpe'] == pytest.approx(row['pa_mpjpe'])
+        assert rows[row['row']]['frames'] == row['frames']
     assert 'PA-MPJPE' in res.stdout
 
 
