@@ -242,19 +242,24 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
                         disable=not progress):
             results.append(res)
     results.sort(key=lambda r: r['clip'])
-    table = [dict(_aggregate(results, row), row=row.name, physics=row.config.physics and not row.detector,
+    # each clip's metrics once per row; the table, the activities, the camera kinds and per_clip combine them
+    figures = {r['clip']: {row.name: _clip_figures(r, row) for row in rows} for r in results}
+
+    def combined(part, row):
+        return _aggregate([figures[r['clip']][row.name] for r in part])
+    table = [dict(combined(results, row), row=row.name, physics=row.config.physics and not row.detector,
                   steps=row.config.sampler.steps, guided=row.config.sampler.guided,
                   gradient=row.config.sampler.gradient) for row in rows]
     by_activity = {}
     for group in sorted(set(group_of.values())):
         part = [r for r in results if group_of[r['clip']] == group]
-        by_activity[group] = {'clips': len(part), 'rows': {row.name: _aggregate(part, row) for row in rows}}
+        by_activity[group] = {'clips': len(part), 'rows': {row.name: combined(part, row) for row in rows}}
     by_camera = {}
     for kind in sorted({r['camera']['kind'] for r in results}):
         part = [r for r in results if r['camera']['kind'] == kind]
-        by_camera[kind] = {'clips': len(part), 'rows': {row.name: _aggregate(part, row) for row in rows}}
+        by_camera[kind] = {'clips': len(part), 'rows': {row.name: combined(part, row) for row in rows}}
     # every clip's own figures, to find the clips a row does badly on
-    per_clip = {r['clip']: {row.name: _aggregate([r], row) for row in rows} for r in results}
+    per_clip = {r['clip']: {row.name: combined([r], row) for row in rows} for r in results}
     report = {'split': split, 'clips': [r['clip'] for r in results], 'seed': seed, 'cameras': cameras, 'fps': fps,
               'rows': table, 'per_clip': per_clip, 'activities': by_activity, 'activity_of': group_of,
               'camera_kinds': by_camera,
@@ -284,24 +289,27 @@ def body12_metrics(coco: np.ndarray, gt_coco: np.ndarray, have: np.ndarray) -> d
                                                            g[:, HIPS].mean(axis=1))}
 
 
-def _aggregate(results: list, row: Row) -> dict:
-    """One row's metrics over ``results`` (clips), weighted by their frames with a pose."""
-    per, weights, wall, total = [], [], 0.0, 0
-    for r in results:
-        o = r['rows'][row.name]
-        if o['joints'] is None:
-            m = {k: float('nan') for k in METRICS + ('success',)}
-        else:
-            m = clip_metrics(o['joints'], r['gt_joints'], o['lowest'], r['contacts'],
-                             o['success'] if row.config.physics else None, o['have'])
-        per.append(m | body12_metrics(o['coco'], r['gt_coco'], o['have']))
-        weights.append(int(o['have'].sum()))
-        wall += o['wall']
-        total += len(o['have'])
-    w = np.asarray(weights, float)
+def _clip_figures(result: dict, row: Row) -> dict:
+    """One row's metrics on one clip (``result`` of :func:`_clip_job`), with its weight (frames
+    with a pose), frames and wall time, for :func:`_aggregate`."""
+    o = result['rows'][row.name]
+    if o['joints'] is None:
+        m = {k: float('nan') for k in METRICS + ('success',)}
+    else:
+        m = clip_metrics(o['joints'], result['gt_joints'], o['lowest'], result['contacts'],
+                         o['success'] if row.config.physics else None, o['have'])
+    return {'metrics': m | body12_metrics(o['coco'], result['gt_coco'], o['have']),
+            'weight': int(o['have'].sum()), 'wall': o['wall'], 'frames': len(o['have'])}
+
+
+def _aggregate(figures: list[dict]) -> dict:
+    """One row's metrics over clips (their :func:`_clip_figures`), weighted by their frames with a pose."""
+    w = np.asarray([f['weight'] for f in figures], float)
+    wall = sum(f['wall'] for f in figures)
+    total = sum(f['frames'] for f in figures)
     agg = {}
-    for k in per[0]:
-        vals = np.array([p[k] for p in per])
+    for k in figures[0]['metrics']:
+        vals = np.array([f['metrics'][k] for f in figures])
         ok = np.isfinite(vals) & (w > 0)
         agg[k] = float(np.average(vals[ok], weights=w[ok])) if ok.any() else float('nan')
     agg.update({'frames': total, 'frames_with_pose': int(w.sum()), 'frames_without_pose': total - int(w.sum()),
