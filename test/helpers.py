@@ -172,7 +172,33 @@ for t, n in spec.get('subscribers', {}).items():
 # (a node answers its first frame at once; a fixed wait was too short on a busy machine)
 while any(sub.get_publisher_count() < 1 for sub in subs.values()) and time.monotonic() < deadline:
     rclpy.spin_once(node, timeout_sec=0.05)
-time.sleep(1.0)                       # and the publishers' side of those matches settles
+# That is this side's match; the publishers' side may come seconds later (a participant that missed
+# our first announcements learns of us at a later one). An answer from a publishing node's parameter
+# service, whose response reader was created after our subscriptions and is announced after them,
+# shows that its participant has learned of our subscriptions.
+from rcl_interfaces.srv import ListParameters
+def publishing_nodes():
+    infos = [i for t in spec['count'] for i in node.get_publishers_info_by_topic(t if t.startswith('/') else '/' + t)]
+    return {i.node_namespace.rstrip('/') + '/' + i.node_name for i in infos}
+
+
+owners = publishing_nodes()
+while any('_UNKNOWN_' in o for o in owners) and time.monotonic() < deadline:   # names come after endpoints
+    rclpy.spin_once(node, timeout_sec=0.05)
+    owners = publishing_nodes()
+for owner in sorted(owners):
+    client = node.create_client(ListParameters, owner + '/list_parameters')
+    answered = False
+    while not answered and time.monotonic() < deadline:
+        if client.wait_for_service(timeout_sec=0.5):
+            future = client.call_async(ListParameters.Request(depth=1))
+            rclpy.spin_until_future_complete(node, future, timeout_sec=1.0)
+            answered = future.done() and future.result() is not None
+            if not answered:
+                client.remove_pending_request(future)
+    print(f'handshake with {owner}: {"answered" if answered else "no answer"}', file=sys.stderr)
+    node.destroy_client(client)
+time.sleep(0.2)
 period = 1.0 / spec.get('rate_hz', 30.0)
 for m in msgs:
     pubs[m.topic].publish(deserialize_message(m.data, message_class(m.msgtype)))
@@ -189,8 +215,20 @@ while time.monotonic() < deadline:
         break
     if sum(counts.values()) != last:
         last, quiet = sum(counts.values()), time.monotonic()
+# which input frames a counted topic lacks (by stamp; 'first' and 'last' 5 positions in the input)
+clock = []
+for m in msgs:
+    if m.topic == spec['clock_topic']:
+        h = deserialize_message(m.data, message_class(m.msgtype)).header.stamp
+        clock.append(h.sec * 10**9 + h.nanosec)
+missing = {}
+for t in done:
+    if stamps.get(t):
+        lost = [k for k, s in enumerate(clock) if s not in stamps[t]]
+        if lost:
+            missing[t] = {'count': len(lost), 'first': lost[:5], 'last': lost[-5:]}
 print(json.dumps({'counts': counts, 'unique_stamps': {t: len(s) for t, s in stamps.items()},
-                  'reasons': reasons}))
+                  'reasons': reasons, 'missing': missing}))
 node.destroy_node()
 rclpy.shutdown()
 '''
@@ -200,10 +238,12 @@ def feed_and_count(bag, play: dict, count: dict, done: dict, clock_topic: str, s
                    rate_hz: float = 30.0, timeout: float = 90.0) -> dict:
     """From a separate process: publish the bag's ``play`` topics (bag topic -> graph topic) once
     ``subscribers`` (bag topic -> number) are matched and every ``count`` topic has a publisher
-    matched (at most 60 s of waiting in all), one ``clock_topic`` message per 1/rate_hz s,
-    and count the messages on ``count`` (topic -> type) until ``done`` (topic -> number) is reached
-    and 2 s pass without a message (or ``timeout``). Returns counts, unique stamps and the statuses'
-    reasons per topic."""
+    matched and every node publishing one of them has answered a parameter service call (so it
+    knows of our subscriptions; at most 60 s of waiting in all), one ``clock_topic`` message per
+    1/rate_hz s, and count the messages on ``count`` (topic -> type) until ``done`` (topic -> number)
+    is reached and 2 s pass without a message (or ``timeout``). Returns counts, unique stamps and
+    the statuses' reasons per topic, and per ``done`` topic the input frames it lacks (``missing``:
+    count, first and last positions)."""
     import json
     spec = {'bag': str(bag), 'play': play, 'count': count, 'done': done, 'clock_topic': clock_topic,
             'subscribers': subscribers or {}, 'rate_hz': rate_hz, 'timeout': timeout}
