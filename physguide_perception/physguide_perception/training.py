@@ -445,10 +445,8 @@ _TRACKERS: dict = {}
 
 def subject_humanoid(body_json: str | Path):
     """The humanoid of a built body (``bodies/<body>.json`` of the data set)."""
-    spec = json.loads(Path(body_json).read_text())
-    dims = BodyDims(float(spec['height']), float(spec['mass']),
-                    {k: np.asarray(v, dtype=np.float64) for k, v in spec['offsets'].items()})
-    return build_humanoid(dims)
+    from physguide_physics.body import body_from_json
+    return build_humanoid(body_from_json(body_json))
 
 
 def _track_window(args):

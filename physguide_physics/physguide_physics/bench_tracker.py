@@ -28,7 +28,8 @@ import numpy as np
 
 from . import metrics
 from .dataset import load_clip
-from .humanoid import BodyDims, build_humanoid
+from .body import body_from_json
+from .humanoid import build_humanoid
 from .skeleton import JOINTS
 from .tracker import Tracker, TrackerConfig
 
@@ -106,8 +107,7 @@ def run(data_dir: str | Path, conditions=CONDITIONS, clips: list[str] | None = N
     raw_time = 0.0
     for entry in tqdm(test, desc='bench tracker', unit='clip', disable=not progress):
         clip = load_clip(data_dir / 'clips' / f'{entry["clip"]}.npz')
-        body = json.loads((data_dir / 'bodies' / f'{clip["body"]}.json').read_text())
-        dims = BodyDims(body['height'], body['mass'], {k: np.asarray(v) for k, v in body['offsets'].items()})
+        dims = body_from_json(data_dir / 'bodies' / f'{clip["body"]}.json')
         tracker = Tracker(build_humanoid(dims), config)
         clean = clip['qpos'].astype(np.float64)
         labels = np.asarray(clip['contacts'], bool)

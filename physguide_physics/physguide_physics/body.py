@@ -2,7 +2,8 @@
 written in one place, and compared (a recorded run and the body given for its export).
 
 Format: ``{"height": m, "mass": kg, "offsets": {joint: [x, y, z] m, ...}}`` (the rest offset of
-each canonical joint from its parent, :class:`~.humanoid.BodyDims`)."""
+each canonical joint from its parent, :class:`~.humanoid.BodyDims`), and ``"ankle": m`` (the ankle
+joint's height above the sole) where a fitted body's differs from the standard proportion."""
 
 from __future__ import annotations
 
@@ -15,14 +16,18 @@ from .humanoid import BodyDims, HumanoidError
 
 
 def body_to_dict(dims: BodyDims) -> dict:
-    return {'height': float(dims.height), 'mass': float(dims.mass),
-            'offsets': {k: np.asarray(v, float).tolist() for k, v in dims.offsets.items()}}
+    out = {'height': float(dims.height), 'mass': float(dims.mass),
+           'offsets': {k: np.asarray(v, float).tolist() for k, v in dims.offsets.items()}}
+    if dims.ankle is not None:
+        out['ankle'] = float(dims.ankle)
+    return out
 
 
 def body_from_dict(data: dict, source: str = 'body') -> BodyDims:
     try:
         return BodyDims(float(data['height']), float(data['mass']),
-                        {k: np.asarray(v, float) for k, v in data['offsets'].items()})
+                        {k: np.asarray(v, float) for k, v in data['offsets'].items()},
+                        ankle=float(data['ankle']) if data.get('ankle') is not None else None)
     except (KeyError, TypeError, ValueError, AttributeError) as err:
         raise HumanoidError(f'{source}: not a body file (needs height, mass and offsets): {err}') from None
 
@@ -52,7 +57,7 @@ def load_body(path: str | Path | None, height: float = 1.75, mass: float = 0.0) 
 
 def body_difference(a: BodyDims, b: BodyDims) -> float:
     """Largest difference (m) between two bodies: height and every joint offset."""
-    diff = abs(a.height - b.height)
+    diff = max(abs(a.height - b.height), abs(a.ankle_height - b.ankle_height))
     for k in set(a.offsets) | set(b.offsets):
         if k not in a.offsets or k not in b.offsets:
             return float('inf')

@@ -55,6 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .body import body_to_json
 from .humanoid import BodyDims, build_humanoid
 from .mocap.asf_amc import read_asf_amc
 from .mocap.bvh import read_bvh
@@ -516,9 +517,7 @@ def build(mocap_dir: str | Path, out_dir: str | Path, progress: bool = True,
         safe = re.sub(r'[^A-Za-z0-9_.-]+', '_', body_id)
         (out / 'bodies' / f'{safe}.xml').write_text(hum.mjcf)
         (out / 'bodies' / f'{safe}.urdf').write_text(hum.urdf)
-        (out / 'bodies' / f'{safe}.json').write_text(json.dumps(
-            {'height': dims.height, 'mass': dims.mass,
-             'offsets': {k: np.asarray(v).tolist() for k, v in dims.offsets.items()}}, indent=1))
+        (out / 'bodies' / f'{safe}.json').write_text(body_to_json(dims))
         for it in items:
             body_of[it[0].clip_id] = body_id
         bodies[body_id] = (hum, safe, hashlib.sha256(hum.mjcf.encode()).hexdigest()[:12])

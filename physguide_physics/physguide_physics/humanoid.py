@@ -25,6 +25,7 @@ Sources:
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 
@@ -244,6 +245,12 @@ class BodyDims:
     height: float                       #: standing height in metres
     mass: float                         #: body mass in kg
     offsets: dict = field(default_factory=dict)   #: joint -> (3,) rest offset from its parent (m)
+    ankle: float | None = None          #: ankle joint height above the sole (m); None: ANKLE_HEIGHT of height
+
+    @property
+    def ankle_height(self) -> float:
+        """The ankle joint's height above the flat sole (m)."""
+        return float(self.ankle) if self.ankle is not None else ANKLE_HEIGHT * self.height
 
     @staticmethod
     def standard(height: float = 1.75, mass: float | None = None) -> 'BodyDims':
@@ -278,7 +285,7 @@ class BodyDims:
         # The torso takes the data's average posture as its rest pose, so that joint angles are
         # about zero on average and the biomechanical ranges apply around the subject's neutral:
         # spine segments in the pelvis frame; neck, collars and head in the upper-trunk frame,
-        # turned by the average rotation between the two frames; the foot in the shank frame.
+        # turned by the average rotation between the two frames.
         def local(frame, joint, parent):
             return np.einsum('fij,fj->fi', frame, pos[:, idx[joint]] - pos[:, idx[parent]])
 
@@ -303,17 +310,21 @@ class BodyDims:
         offsets['left_collar'], offsets['right_collar'] = left, _mirror_vec(left)
         offsets['neck'] = along(upper['neck'], 'neck')
         offsets['head'] = along(upper['head'], 'head')
-        for side in ('left', 'right'):
-            shank = _frames(pos[:, idx[f'{side}_ankle']], pos[:, idx['left_hip']], pos[:, idx['right_hip']],
-                            pos[:, idx[f'{side}_knee']])
-            foot = np.median(local(shank, f'{side}_foot', f'{side}_ankle'), axis=0)
-            offsets[f'{side}_foot'] = along(foot, f'{side}_foot') if foot[0] > 0 else offsets[f'{side}_foot']
-        foot = 0.5 * (offsets['left_foot'] + _mirror_vec(offsets['right_foot']))
+        # The foot: its sole is flat in the rest pose, so the ankle-to-toe offset has to descend as the
+        # data's does while the foot is flat on the floor (see foot_descent); the average ankle angle
+        # (the foot in the shank frame) would tilt every standing sole toes-down by some 10 to 30 degrees.
+        # A skeleton whose ankle joint sits higher above its toe joint than the template's foot allows
+        # gets a taller foot (ankle above the sole), not a tilted one.
+        descent = foot_descent(pos)
+        length = 0.5 * (np.linalg.norm(offsets['left_foot']) + np.linalg.norm(offsets['right_foot']))
+        foot = length * np.array([math.cos(descent), 0.0, -math.sin(descent)])
         offsets['left_foot'], offsets['right_foot'] = foot, _mirror_vec(foot)
+        ankle = max(ANKLE_HEIGHT * height, -foot[2] + MIN_TOE_HEIGHT * height)
         if any(np.linalg.norm(offsets[j]) < 1e-3 for j in JOINTS[1:]):
             short = [j for j in JOINTS[1:] if np.linalg.norm(offsets[j]) < 1e-3]
             raise HumanoidError(f'bones of zero length: {", ".join(short)}')
-        return BodyDims(float(height), float(mass if mass is not None else 22.0 * height ** 2), offsets)
+        return BodyDims(float(height), float(mass if mass is not None else 22.0 * height ** 2), offsets,
+                        ankle=None if ankle <= ANKLE_HEIGHT * height + 1e-12 else float(ankle))
 
     def offset(self, joint: str) -> np.ndarray:
         return np.asarray(self.offsets[joint], dtype=np.float64)
@@ -324,8 +335,38 @@ class BodyDims:
         for i, j in enumerate(JOINTS[1:], 1):
             pos[i] = pos[PARENTS[i]] + self.offset(j)
         ankle_z = 0.5 * (pos[JOINTS.index('left_ankle'), 2] + pos[JOINTS.index('right_ankle'), 2])
-        pos[:, 2] += ANKLE_HEIGHT * self.height - ankle_z
+        pos[:, 2] += self.ankle_height - ankle_z
         return pos
+
+
+#: the toe joint at least this high above the sole (fraction of height; the toe box's height)
+MIN_TOE_HEIGHT = 0.008
+#: a foot is still (flat on the floor, or standing) when its ankle and toe joints move less than
+#: this per frame (m; 15 cm/s at 30 fps)
+STILL_STEP = 0.005
+
+
+def foot_descent(positions: np.ndarray, min_frames: int = 10) -> float:
+    """Angle (rad) by which the ankle-to-toe line descends below the horizontal while a foot is
+    flat on the floor, from canonical joint positions (F, 24, 3), z up: the median over the frames
+    in which the ankle and toe joints of a foot are both still (:data:`STILL_STEP`), both feet
+    together. A foot at heel strike or push-off moves; a standing or mid-stance foot is flat. The
+    template's angle (Winter 2009) with fewer than ``min_frames`` such frames."""
+    pos = np.asarray(positions, dtype=np.float64)
+    angles = []
+    for side in ('left', 'right'):
+        a, t = pos[:, JOINTS.index(f'{side}_ankle')], pos[:, JOINTS.index(f'{side}_foot')]
+        step_a = np.r_[np.inf, np.linalg.norm(np.diff(a, axis=0), axis=-1)]
+        step_t = np.r_[np.inf, np.linalg.norm(np.diff(t, axis=0), axis=-1)]
+        still = (step_a < STILL_STEP) & (step_t < STILL_STEP)
+        d = a[still] - t[still]
+        angles.append(np.arctan2(d[:, 2], np.linalg.norm(d[:, :2], axis=-1)))
+    angles = np.concatenate(angles)
+    angles = angles[np.isfinite(angles)]
+    if len(angles) < min_frames:
+        x, _, z = _TEMPLATE['left_foot']
+        return float(math.atan2(-z, x))
+    return float(np.clip(np.median(angles), 0.0, math.radians(45.0)))
 
 
 def _scaled(joint: str, height: float) -> tuple:
@@ -388,7 +429,7 @@ def _inertial(dims: BodyDims, joint: str) -> tuple[float, np.ndarray, np.ndarray
     length = max(float(np.linalg.norm(seg)), 0.02 * dims.height)
     if _left(joint) == 'left_ankle':
         com = np.array([-HEEL_BACK * dims.height + com_frac * length, 0.0,
-                        -0.5 * ANKLE_HEIGHT * dims.height])
+                        -0.5 * dims.ankle_height])
     elif joint == 'head':
         com = np.array([0.015 * dims.height, 0.0, 0.05 * dims.height])
     else:
@@ -545,13 +586,13 @@ def _add_geoms(body, dims: BodyDims, joint: str) -> None:
               'pelvis': 0.06}.get(lj)
     if lj == 'left_ankle':
         toe = dims.offset(joint.replace('ankle', 'foot'))
-        ah = ANKLE_HEIGHT * h
+        ah = dims.ankle_height
         x0, x1 = -HEEL_BACK * h, toe[0]
         half = np.array([(x1 - x0) / 2, 0.025 * h, ah / 2])
         ET.SubElement(body, 'geom', name=f'{joint}_geom', type='box', size=_fmt(half),
                       pos=_fmt([(x0 + x1) / 2, 0.0, -ah / 2]))
     elif lj == 'left_foot':
-        th = (ANKLE_HEIGHT * h + dims.offset(joint)[2])     # toe joint height above the sole
+        th = (dims.ankle_height + dims.offset(joint)[2])     # toe joint height above the sole
         half = np.array([0.0225 * h, 0.025 * h, max(th, 0.004 * h) / 2])
         ET.SubElement(body, 'geom', name=f'{joint}_geom', type='box', size=_fmt(half),
                       pos=_fmt([half[0], 0.0, -th + half[2]]))

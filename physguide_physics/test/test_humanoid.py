@@ -5,7 +5,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from physguide_physics.humanoid import BodyDims, HumanoidError, build_humanoid, hinge_names
+from physguide_physics.humanoid import BodyDims, HumanoidError, build_humanoid, foot_descent, hinge_names
+from physguide_physics.skeleton import JOINTS
 
 mujoco = pytest.importorskip('mujoco')
 
@@ -67,6 +68,62 @@ def test_fit_recovers_bone_lengths_and_rejects_bad_input():
         BodyDims.fit(np.zeros((3, 10, 3)), 1.6)
     with pytest.raises(HumanoidError):
         BodyDims.standard(4.0)
+
+
+def test_fitted_foot_descends_as_the_data_s_flat_foot():
+    """The foot offset takes the ankle-to-toe descent of the frames in which a foot is still;
+    a data set whose feet never stand still keeps the template's; the sole stays flat at rest."""
+    dims = BodyDims.standard(1.7)
+    rest = dims.rest_positions()
+    frames = np.repeat(rest[None], 40, axis=0)
+    length = np.linalg.norm(dims.offset('left_foot'))
+    for side in ('left', 'right'):               # the data's foot: 15 degrees down from the ankle
+        a, t = JOINTS.index(f'{side}_ankle'), JOINTS.index(f'{side}_foot')
+        frames[:, t] = frames[:, a] + length * np.array([np.cos(np.radians(15)), 0.0, -np.sin(np.radians(15))])
+    frames[:20, :, 0] += 0.05 * np.arange(20)[:, None]           # half the frames walking (moving)
+    assert np.degrees(foot_descent(frames)) == pytest.approx(15.0, abs=0.01)
+    fitted = BodyDims.fit(frames, 1.7)
+    off = fitted.offset('left_foot')
+    assert np.degrees(np.arctan2(-off[2], off[0])) == pytest.approx(15.0, abs=0.01)
+    assert off[1] == 0.0 and np.linalg.norm(off) == pytest.approx(length, rel=1e-6)
+    moving = frames.copy()
+    moving[:, :, 0] += 0.05 * np.arange(40)[:, None]
+    template = dims.offset('left_foot')
+    assert foot_descent(moving) == pytest.approx(np.arctan2(-template[2], template[0]))
+    # flat at rest: the fitted body's rest pose stands on the whole sole (heel and toe at z = 0)
+    hum = build_humanoid(fitted)
+    model = hum.model()
+    data = mujoco.MjData(model)
+    data.qpos[:] = hum.rest_qpos()
+    mujoco.mj_kinematics(model, data)
+    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, 'left_ankle')
+    assert abs(data.xmat[bid].reshape(3, 3)[2, 0]) < 1e-9
+
+
+def test_a_tall_foot_keeps_its_ankle_height_through_the_body_file():
+    """A skeleton whose ankle sits higher above its toe than the template's foot allows gets a taller
+    foot, and the body file carries it (older files without it read as the standard proportion)."""
+    from physguide_physics.body import body_from_dict, body_difference, body_to_dict
+    dims = BodyDims.standard(1.6)
+    frames = np.repeat(dims.rest_positions()[None], 30, axis=0)
+    for side in ('left', 'right'):               # ankle 75 mm above the toe joint, 110 mm in front
+        a, t = JOINTS.index(f'{side}_ankle'), JOINTS.index(f'{side}_foot')
+        frames[:, t] = frames[:, a] + np.array([0.11, 0.0, -0.075])
+    fitted = BodyDims.fit(frames, 1.6)
+    assert fitted.ankle_height == pytest.approx(0.075 + 0.008 * 1.6)
+    assert dims.ankle is None and dims.ankle_height == pytest.approx(0.039 * 1.6)
+    back = body_from_dict(body_to_dict(fitted))
+    assert back.ankle_height == pytest.approx(fitted.ankle_height) and body_difference(back, fitted) < 1e-12
+    old = body_to_dict(fitted)
+    old.pop('ankle')
+    assert body_difference(body_from_dict(old), fitted) == pytest.approx(fitted.ankle_height - 0.039 * 1.6)
+    hum = build_humanoid(fitted)                 # rest pose: the sole on the floor, the ankle that high
+    model = hum.model()
+    data = mujoco.MjData(model)
+    data.qpos[:] = hum.rest_qpos()
+    mujoco.mj_kinematics(model, data)
+    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, 'left_ankle')
+    assert data.xpos[bid][2] == pytest.approx(fitted.ankle_height, abs=1e-6)
 
 
 def test_hinge_names_follow_qpos_and_actuator_order():

@@ -48,6 +48,25 @@ def test_stance_foot_on_the_floor_and_walking_contacts(walk):
     assert res.below_floor == 0.0                       # one floor level: no still foot under it
 
 
+def test_stance_soles_are_flat(walk):
+    """The fitted foot keeps the data's ankle-to-toe descent of a flat foot: in the walk's stance
+    frames the sole is level (it stood 10 to 30 degrees toes-down when the foot's rest pose was
+    the average ankle angle)."""
+    import mujoco
+    _, hum, _, res = walk
+    model = hum.model()
+    data = mujoco.MjData(model)
+    pitch = []
+    for side, body in enumerate(('left_ankle', 'right_ankle')):
+        bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+        for f in np.flatnonzero(res.contacts[:, side]):
+            data.qpos[:] = res.qpos[f]
+            mujoco.mj_kinematics(model, data)
+            pitch.append(np.degrees(np.arcsin(-data.xmat[bid].reshape(3, 3)[2, 0])))   # toes down: +
+    assert len(pitch) > 20
+    assert abs(np.median(pitch)) < 4.0, f'stance sole pitch median {np.median(pitch):.1f} deg'
+
+
 def test_rotations_6d_rebuild_the_joint_positions(walk):
     _, hum, solver, res = walk
     rot = sixd_to_matrix(res.rotations_6d)              # (F, 24, 3, 3)
