@@ -367,6 +367,9 @@ def train_encoder(data_dir: str | Path, out_dir: str | Path, cfg: EncoderTrainCo
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
     log, best = [], (math.inf, None)
+    model.eval()
+    with torch.no_grad():                   # the starting point's validation losses (untrained, or --init's)
+        initial = {f'val_{k}': float(v) for k, v in encoder_losses(model, val_t, fk, cfg, sample=False).items()}
     bar = tqdm(range(cfg.epochs), desc='train encoder', unit='epoch', disable=not progress)
     for epoch in bar:
         drawn = first if epoch == 0 else train.draw(rng, cfg.camera, cfg.detector,
@@ -401,7 +404,7 @@ def train_encoder(data_dir: str | Path, out_dir: str | Path, cfg: EncoderTrainCo
     summary = {'model': _jsonable(model_cfg), 'train': _jsonable(cfg), 'mean': mean.tolist(), 'std': std.tolist(),
                'train_clips': len(train.clips), 'train_frames': train.frames, 'train_windows': len(train.windows),
                'val_clips': len(val.clips), 'seconds': round(time.time() - t0, 1),
-               'best_val_total': best[0], 'first': log[0], 'final': log[-1]}
+               'best_val_total': best[0], 'initial': initial, 'first': log[0], 'final': log[-1]}
     torch.save({'state_dict': model.state_dict(), 'config': _jsonable(model_cfg)}, out / 'encoder.pt')
     (out / 'encoder.json').write_text(json.dumps(summary, indent=1))
     _write_log(log, out / 'encoder_log.csv')
