@@ -39,3 +39,79 @@ def ground_to_floor(qpos: np.ndarray, lowest: np.ndarray, use: np.ndarray | None
     if use.any():
         q[:, 2] -= float(np.quantile(low[use], quantile))
     return q
+
+
+class StanceFeet:
+    """Levelling the soles of a kinematic window's standing feet (mujoco kinematics).
+
+    COCO-17 keypoints have no heel or toe: a foot's pitch is the networks' guess, and on
+    validation the guessed feet stood toes-down where the truth's were flat. A foot that stands
+    (its sole within ``max_height`` of the floor, its ankle slower than ``max_speed`` across the
+    floor) gets its ankle's pitch hinge turned, by ``weight`` of the way, toward a sole parallel
+    to the floor, and its toe hinge straightened by the same share; the ankle joint stays where
+    it is. ``model``: the humanoid's ``mujoco.MjModel``.
+    """
+
+    def __init__(self, model, max_height: float = 0.03, max_speed: float = 0.25):
+        import mujoco
+        from physguide_physics.humanoid import geoms_lowest_z
+        self._mj, self._lowest = mujoco, geoms_lowest_z
+        self.model, self.data = model, mujoco.MjData(model)
+        self.max_height, self.max_speed = float(max_height), float(max_speed)
+        name = lambda kind, n: mujoco.mj_name2id(model, kind, n)  # noqa: E731
+        J, B, G = mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_GEOM
+        self.feet = []
+        for side in ('left', 'right'):
+            self.feet.append({'ankle': name(B, f'{side}_ankle'),
+                              'pitch': int(model.jnt_qposadr[name(J, f'{side}_ankle_y')]),
+                              'pitch_range': model.jnt_range[name(J, f'{side}_ankle_y')].copy(),
+                              'toe': int(model.jnt_qposadr[name(J, f'{side}_foot_y')]),
+                              'geoms': np.array([name(G, f'{side}_ankle_geom'), name(G, f'{side}_foot_geom')])})
+
+    def _pitch(self, q: np.ndarray, foot: dict) -> float:
+        """The sole's pitch (rad, toes down positive) and, as a side effect, the kinematics of q."""
+        self.data.qpos[:] = q
+        self._mj.mj_kinematics(self.model, self.data)
+        return float(np.arcsin(np.clip(-self.data.xmat[foot['ankle']][6], -1.0, 1.0)))
+
+    def standing(self, qpos: np.ndarray, fps: float) -> np.ndarray:
+        """(N, 2) bool: the feet that stand, per frame."""
+        n = len(qpos)
+        low, pos = np.empty((n, 2)), np.empty((n, 2, 2))
+        for f in range(n):
+            self.data.qpos[:] = qpos[f]
+            self._mj.mj_kinematics(self.model, self.data)
+            for k, foot in enumerate(self.feet):
+                low[f, k] = self._lowest(self.model, self.data, foot['geoms'])
+                pos[f, k] = self.data.xpos[foot['ankle']][:2]
+        speed = (np.linalg.norm(np.gradient(pos, axis=0), axis=-1) * fps if n > 1
+                 else np.zeros((n, 2)))
+        return (low < self.max_height) & (speed < self.max_speed)
+
+    def __call__(self, qpos: np.ndarray, fps: float = 30.0, weight: float = 1.0,
+                 frames: slice | None = None) -> np.ndarray:
+        """(N, nq) world qpos -> the same with the standing feet of ``frames`` (default all)
+        levelled by ``weight`` (0..1); standing is judged over all N frames."""
+        if not 0.0 <= weight <= 1.0:
+            raise ValueError(f'weight must be within 0..1, got {weight}')
+        q = np.array(qpos, dtype=np.float64, copy=True)
+        if weight == 0.0 or not len(q):
+            return q
+        stand = self.standing(q, fps)
+        idx = np.arange(len(q))[frames if frames is not None else slice(None)]
+        for f in idx:
+            for k, foot in enumerate(self.feet):
+                if not stand[f, k]:
+                    continue
+                q[f, foot['toe']] *= 1.0 - weight
+                target = (1.0 - weight) * self._pitch(q[f], foot)
+                lo, hi = foot['pitch_range']
+                for _ in range(2):                       # Newton steps on the pitch hinge
+                    p = self._pitch(q[f], foot)
+                    step = q[f].copy()
+                    step[foot['pitch']] += 1e-3
+                    slope = (self._pitch(step, foot) - p) / 1e-3
+                    if abs(slope) < 1e-3:
+                        break
+                    q[f, foot['pitch']] = float(np.clip(q[f, foot['pitch']] - (p - target) / slope, lo, hi))
+        return q

@@ -33,11 +33,15 @@ from physguide_physics.camera import Camera
 from .diffusion import MotionScheduler
 from .features import VALID, observation_features
 from .fusion import FusionConfig, LandmarkFusion, fit_root_to_keypoints
-from .grounding import ground_to_floor
+from .grounding import StanceFeet, ground_to_floor
 from .keypoints import MIN_KEYPOINTS
 from .guidance import GRAD_DIM, condition, reprojection_gradient
 from .motion import SCALE, Kinematics, MotionCodec
 from .runtime import MotionModels
+
+
+#: frame rate of the networks' windows (the training data's; other camera rates are resampled to it)
+NETWORK_RATE_HZ = 30.0
 
 
 @dataclass(frozen=True)
@@ -195,6 +199,8 @@ class EstimatorConfig:
     ground: bool = True       #: move each window's kinematic poses (the final ones and those the guidance
                               #: tracks) onto the floor before tracking (:func:`.grounding.ground_to_floor`)
     ground_quantile: float = 0.2  #: the window's floor level: this quantile of its frames' lowest points
+    level_feet: float = 1.0   #: turn each final window's standing feet this share of the way toward a level
+                              #: sole before tracking (:class:`.grounding.StanceFeet`; 0: off)
     root_fit: bool = False    #: move each final pose across the floor to where it projects best onto its
                               #: detections (:func:`.fusion.fit_root_to_keypoints`), before smoothing
 
@@ -210,6 +216,8 @@ class EstimatorConfig:
             raise ValueError(f'min_frames ({self.min_frames}) must be within 0..window ({self.window})')
         if not 0.0 <= self.ground_quantile <= 1.0:
             raise ValueError(f'ground_quantile ({self.ground_quantile}) must be within 0..1')
+        if not 0.0 <= self.level_feet <= 1.0:
+            raise ValueError(f'level_feet ({self.level_feet}) must be within 0..1')
         self.fusion.validate()
 
 
@@ -238,6 +246,7 @@ class SlidingWindowEstimator:
         self.body_scale = self.codec.scale
         self.kinematics = Kinematics(humanoid)
         self.fusion = LandmarkFusion(self.kinematics, cfg.fusion)
+        self.stance_feet = StanceFeet(self.kinematics.model) if cfg.level_feet > 0 else None
         self.camera = camera
         self.seed = seed
         self.rng = np.random.default_rng(seed)
@@ -422,7 +431,10 @@ class SlidingWindowEstimator:
             decoded[first_open:] = fit_root_to_keypoints(decoded[first_open:], kp_norm[first_open:], self.camera,
                                                          self.kinematics, min_keypoints=c.min_keypoints)
         decoded = ground(decoded)
-        kin = joined(decoded)[first_open:]
+        kin = joined(decoded)
+        if self.stance_feet is not None:       # standing judged over the whole window, history included
+            kin = self.stance_feet(kin, NETWORK_RATE_HZ, c.level_feet, slice(first_open, None))
+        kin = kin[first_open:]
         rec = {'stamps': list(stamps[:commit]), 'kin': [kin[k] for k in range(commit)],
                'detected': [bool(feats[first_open + k, VALID] > 0) for k in range(commit)]}
         self._resolve_inflight()            # the commits' frames come out in order

@@ -90,3 +90,54 @@ def test_the_estimator_puts_its_windows_on_the_floor(walk, raise_by):
     assert abs(medians[True]) < 0.02
     if raise_by:
         assert medians[False] > 0.5 * raise_by
+
+
+def test_standing_feet_are_levelled_and_swinging_feet_left_alone(walk):
+    """The sample walk's humanoid standing still with both feet turned 12 degrees toes-down on
+    the floor: levelled fully the soles are flat and the toe hinges straight, at half weight half
+    the pitch is left, the ankle joints do not move; a foot lifted 10 cm, or one that moves faster
+    than 0.25 m/s, is not touched; weights outside 0..1 are refused."""
+    from physguide_perception.grounding import StanceFeet
+    from physguide_perception.sampling import EstimatorConfig
+    q, cam, kin = walk
+    feet = StanceFeet(kin.model)
+    rest = np.zeros(kin.model.nq)
+    rest[3] = 1.0                    # standing upright, every hinge at zero
+    win = np.repeat(rest[None], 8, axis=0)
+    for foot in feet.feet:
+        win[:, foot['toe']] = 0.2
+    tilt = np.radians(12.0)
+    for foot in feet.feet:          # the hinge's sign: the one that turns the toes down
+        trial = win[0].copy()
+        trial[foot['pitch']] += tilt
+        win[:, foot['pitch']] += tilt if feet._pitch(trial, foot) > 0 else -tilt
+    win[:, 2] -= _lowest(kin, win).min()
+    assert feet.standing(win, 30.0).all()
+    before = [np.degrees(feet._pitch(win[0], f)) for f in feet.feet]
+    full = feet(win, 30.0, 1.0)
+    half = feet(win, 30.0, 0.5)
+    after = [np.degrees(feet._pitch(full[0], f)) for f in feet.feet]
+    mid = [np.degrees(feet._pitch(half[0], f)) for f in feet.feet]
+    print(f'sole pitch {before} -> {after} (half weight {mid}) degrees')
+    assert all(b == pytest.approx(12.0, abs=0.5) for b in before)
+    assert all(abs(a) < 0.05 for a in after) and all(m == pytest.approx(b / 2, abs=0.2) for m, b in zip(mid, before))
+    for foot in feet.feet:
+        assert np.all(full[:, foot['toe']] == 0.0) and np.allclose(half[:, foot['toe']], 0.1)
+    j_before, _ = kin(win)
+    j_after, _ = kin(full)
+    np.testing.assert_allclose(j_after[:, [7, 8]], j_before[:, [7, 8]], atol=1e-9)     # the ankle joints
+    # only the frames asked for change
+    part = feet(win, 30.0, 1.0, slice(4, None))
+    np.testing.assert_array_equal(part[:4], win[:4])
+    # lifted 10 cm, or walking at 0.6 m/s: no foot stands
+    lifted = win.copy()
+    lifted[:, 2] += 0.10
+    moving = win.copy()
+    moving[:, 0] += 0.02 * np.arange(len(win))
+    for other in (lifted, moving):
+        assert not feet.standing(other, 30.0).any()
+        np.testing.assert_array_equal(feet(other, 30.0, 1.0), other)
+    with pytest.raises(ValueError):
+        feet(win, 30.0, 1.5)
+    with pytest.raises(ValueError):
+        EstimatorConfig(level_feet=-0.1).validate()

@@ -306,6 +306,11 @@ class MotionEstimatorNode(CheckedParameters, Node):
             description='the floor level of a window for ground_reference: this quantile of its frames\' '
                         'lowest points (0: the lowest frame)',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)], **ro))
+        d('level_feet', e.level_feet, ParameterDescriptor(
+            description='turn the standing feet of each final window (sole near the floor, ankle slow) this '
+                        'share of the way toward a level sole before tracking (0: off): COCO-17 has no heel '
+                        'or toe, and the guessed feet stand toes-down',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)], **ro))
         d('root_from_keypoints', e.root_fit, ParameterDescriptor(
             description='move each final pose across the floor (its height kept) to where it projects best onto '
                         'its detections, before smoothing and tracking', **ro))
@@ -330,6 +335,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
                                    root_fit=bool(gp('root_from_keypoints')),
                                    ground=bool(gp('ground_reference')),
                                    ground_quantile=float(gp('ground_quantile')),
+                                   level_feet=float(gp('level_feet')),
                                    sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient')),
                                                          start=float(gp('start'))))
         self.cfg.validate()
