@@ -40,6 +40,11 @@ from .skeleton import JOINTS
 G = 9.81
 
 
+#: while the simulated character's lowest point is this close to the floor (m), the glide after a
+#: re-seed keeps its lowest point at the character's
+GLIDE_STANDS = 0.01
+
+
 @dataclass(frozen=True)
 class TrackerConfig:
     """Settings of the tracker (defaults are what the benchmark measures)."""
@@ -64,7 +69,8 @@ class TrackerConfig:
                                       #: reference floating above the floor would drop the character and fail again
     reseed_blend: int = 15            #: after a re-seed the published output (TrackResult.output) glides from
                                       #: where the failed character was to the re-seeded one (never below the
-                                      #: floor: lifted where the blend would put a point under it) over up to this
+                                      #: floor: lifted where the blend would put a point under it; and with its
+                                      #: lowest point at the character's while that stands, GLIDE_STANDS) over up to this
                                       #: many frames, removing at most half
                                       #: the reference's motion per frame (at least 1 cm; 0: jump at once);
                                       #: a root more than 1 m away (the reference teleported) jumps at once
@@ -486,7 +492,11 @@ class Tracker:
             if glide is not None:
                 if glide_i < glide[2]:
                     shown[k] = self._glided(d.qpos, glide, glide_i)
-                    shown[k, 2] += max(0.0, -self._lowest_of(shown[k]))   # the glide stays out of the floor
+                    # the glide stays out of the floor, and on it while the character stands there
+                    # (a glide toward a floating reference would otherwise lift the feet off it)
+                    low, sim_low = self._lowest_of(shown[k]), self._lowest_of(d.qpos)
+                    shown[k, 2] += (max(sim_low, 0.0) - low if sim_low < GLIDE_STANDS
+                                    else max(0.0, -low))
                     glide_i += 1
                 if glide_i >= glide[2]:
                     glide = None

@@ -176,3 +176,28 @@ def test_the_glide_after_a_reseed_stays_out_of_the_floor(standing):
     assert len(glided) > 0                                            # the output did glide
     low = kin(res.output, lowest=True)[2]
     assert low.min() > -0.01, low.min()
+
+
+def test_the_glide_after_a_reseed_stands_where_the_character_stands(standing):
+    """A reference that jumps 30 cm up at once and stays there (a floating estimate) fails the frame;
+    the character is re-seeded on the floor and the output glides from where it was, continuing the
+    reference's rise: while the character stands on the floor, the glide's lowest point is kept at
+    the character's (on a real clip the published feet floated up to 5 cm over 14 frames)."""
+    from physguide_perception.motion import Kinematics
+    from physguide_physics.tracker import TrackerConfig
+    hum, _ = standing
+    kin = Kinematics(hum)
+    ref = np.tile(hum.rest_qpos(), (40, 1))
+    ref[20:, 2] += 0.3
+    res = Tracker(hum, TrackerConfig(reseed_blend=15)).simulate(ref, commit=0)
+    assert res.resets > 0
+    glided = np.flatnonzero(np.abs(res.output - res.qpos).max(axis=1) > 1e-9)
+    assert len(glided) > 0                                            # the output did glide
+    sim_low = kin(res.qpos, lowest=True)[2]
+    out_low = kin(res.output, lowest=True)[2]
+    standing_frames = glided[sim_low[glided] < 0.01]
+    assert len(standing_frames) > 0
+    print(f'glided frames {list(glided)}: output lowest point {1000 * out_low[glided].max():.1f} mm at most, '
+          f'the character {1000 * sim_low[glided].max():.1f}')
+    np.testing.assert_allclose(out_low[standing_frames], np.maximum(sim_low[standing_frames], 0.0), atol=1e-6)
+    assert out_low.min() > -0.01
