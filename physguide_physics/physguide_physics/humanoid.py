@@ -265,7 +265,8 @@ class BodyDims:
     @staticmethod
     def fit(positions: np.ndarray, height: float, mass: float | None = None) -> 'BodyDims':
         """Fit to canonical joint positions (F, 24, 3) in metres: bone lengths from the data
-        (median over frames, left and right averaged), directions from the template, and the
+        (median over frames, left and right averaged), directions from the template (the foot's
+        descent from the frames it stands still, :func:`foot_descent`), and the
         branching offsets (pelvis to hips and spine, spine3 to neck and collars) measured in
         their parent's frame."""
         pos = np.asarray(positions, dtype=np.float64)

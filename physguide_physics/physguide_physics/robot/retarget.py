@@ -34,7 +34,7 @@ from pathlib import Path
 import mink
 import numpy as np
 
-from ..humanoid import ANKLE_HEIGHT, BodyDims, Humanoid
+from ..humanoid import BodyDims, Humanoid
 from .mapping import (SIDES, RobotMapping, RobotModelError, RobotRetargetError, load_mapping,
                       load_robot_spec, resolve_model_path)
 
@@ -152,11 +152,10 @@ class HumanKinematics:
         self.ids = {role: body(name) for role, name in HUMAN_BODIES.items()}
         self.shoulders = {s: body(f'{s}_shoulder') for s in SIDES}
         self.elbows = {s: body(f'{s}_elbow') for s in SIDES}
-        h = humanoid.dims.height
         #: points of the roles in their body frames: sole below the ankle, palm halfway along the hand
         self.offsets = {role: np.zeros(3) for role in HUMAN_BODIES}
         for s in SIDES:
-            self.offsets[f'{s}_foot'] = np.array([0.0, 0.0, -ANKLE_HEIGHT * h])
+            self.offsets[f'{s}_foot'] = np.array([0.0, 0.0, -humanoid.dims.ankle_height])
             self.offsets[f'{s}_hand'] = 0.5 * humanoid.dims.offset(f'{s}_hand')
 
     def frames(self, qpos: np.ndarray) -> tuple[dict, dict]:
