@@ -25,7 +25,7 @@ setup-train:
 demo: setup
 	$(PY) -m physguide_bringup.cli demo --out build/demo
 
-# The shipped models' recipe (about 75 min here): the encoder on 2D alone (40 epochs), then 16
+# The shipped models' recipe (about 30 min here: the encoder stages 16, the denoiser 11): the encoder on 2D alone (40 epochs), then 16
 # epochs from it with the detector's 3D keypoints in half of the windows, then the denoiser.
 train: setup-train
 	$(PY) -m physguide_bringup.cli train encoder --landmark-rate 0 --out build/models_2d
