@@ -59,7 +59,8 @@ def test_recorded_run_through_the_node_gives_one_command_per_input(tmp_path):
     status = [deserialize_message(m.data, TrackingStatus) for m in read_messages(out, ['/robot/status'])]
     traj = [deserialize_message(m.data, JointTrajectory) for m in read_messages(out, ['/robot/joint_trajectory'])]
     stamp = lambda m: (m.header.stamp.sec, m.header.stamp.nanosec)      # noqa: E731
-    assert len(cmds) == len(inputs) == N
+    lost = sorted({stamp(m) for m in inputs} - {stamp(m) for m in cmds})
+    assert len(cmds) == len(inputs) == N, f'{len(inputs)} inputs, {len(cmds)} commands; no command for {lost}'
     assert [stamp(m) for m in cmds] == [stamp(m) for m in inputs]      # one per input, at the input stamp
     assert len(cmds[0].name) == 29 and cmds[0].name[0] == 'left_hip_pitch_joint'
     pos = np.array([m.position for m in cmds])

@@ -55,6 +55,7 @@ bag_player:
     start_offset: 0.0
     publish_clock: false
     wait_for_subscribers: true
-    wait_for_topics: [joint_states, root_pose, contacts]
+    wait_for_topics: [joint_states, root_pose, contacts,          # the retargeter subscribes to its inputs,
+                      robot/joint_states, robot/status, robot/joint_trajectory]   # the recorder to its outputs
     wait_timeout: 60.0               # a loaded machine may take long to start the retargeter
-    start_delay: 2.0                # the recorder discovers the retargeter's outputs meanwhile
+    start_delay: 2.0                # the retargeter matches the recorder's subscriptions meanwhile
