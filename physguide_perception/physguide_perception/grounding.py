@@ -104,10 +104,12 @@ class StanceFeet:
                 if not stand[f, k]:
                     continue
                 q[f, foot['toe']] *= 1.0 - weight
-                target = (1.0 - weight) * self._pitch(q[f], foot)
+                p = self._pitch(q[f], foot)
+                target = (1.0 - weight) * p
                 lo, hi = foot['pitch_range']
-                for _ in range(2):                       # Newton steps on the pitch hinge
-                    p = self._pitch(q[f], foot)
+                for it in range(2):                      # Newton steps on the pitch hinge
+                    if it:
+                        p = self._pitch(q[f], foot)
                     step = q[f].copy()
                     step[foot['pitch']] += 1e-3
                     slope = (self._pitch(step, foot) - p) / 1e-3

@@ -30,7 +30,7 @@ from typing import Callable
 
 import numpy as np
 
-from .sampling import FinalFrame
+from .sampling import NETWORK_RATE_HZ, FinalFrame
 
 
 @dataclass
@@ -87,7 +87,7 @@ class ResampledEstimator:
     into the stamp object the estimator and its tracker get (a builtin_interfaces/Time in the
     node; the identity by default)."""
 
-    def __init__(self, estimator, rate: float = 30.0, snap: float = 0.25, max_gap_s: float = 0.25,
+    def __init__(self, estimator, rate: float = NETWORK_RATE_HZ, snap: float = 0.25, max_gap_s: float = 0.25,
                  make_stamp: Callable[[int], object] | None = None):
         if not rate > 0:
             raise ValueError(f'rate {rate}: must be positive')

@@ -89,7 +89,7 @@ from ..camera_estimate import BodyHeights, estimate_camera_from_feet
 from ..motion import MotionError, camera_from_info, camera_pose_from_extrinsics, camera_pose_from_parameters
 from ..runtime import DEFAULT_MODELS, MotionModels
 from ..resample import ResampledEstimator, stamp_ns
-from ..sampling import EstimatorConfig, SamplerConfig, SlidingWindowEstimator, TrackOutcome
+from ..sampling import NETWORK_RATE_HZ, EstimatorConfig, SamplerConfig, SlidingWindowEstimator, TrackOutcome
 from ..undistort import DistortionError, has_distortion, undistort_pixels
 
 
@@ -259,7 +259,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
                         'parameters; the floor found is the surface the person stands on', **ro))
         d('camera_from_feet_s', 2.0, ParameterDescriptor(description='seconds of input (by stamp) the camera '
                                                                      'estimate uses', **ro))
-        d('rate', 30.0, ParameterDescriptor(
+        d('rate', NETWORK_RATE_HZ, ParameterDescriptor(
             description='the networks\' frame rate (Hz; the data set\'s): input at any rate is resampled to it '
                         'from the stamps, results come back at the input stamps. Keep physics_tracker.fps equal',
             floating_point_range=[FloatingPointRange(from_value=1.0, to_value=1000.0)], **ro))
