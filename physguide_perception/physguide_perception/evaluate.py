@@ -51,6 +51,9 @@ BODY12 = list(range(5, 17))
 HIPS = [11, 12]
 #: Name of the row that scores the detector's 3D keypoints themselves (no estimator).
 DETECTOR_3D = 'detector 3D (its own keypoints, no estimator)'
+#: Name of the row that tracks the ground truth itself: what the tracker alone allows (a floor
+#: for every physics row's error, the stance ankle's included).
+TRUTH_TRACKED = 'ground truth + tracking (no estimator: the tracker\'s floor)'
 
 
 @dataclass(frozen=True)
@@ -59,6 +62,7 @@ class Row:
     config: EstimatorConfig
     three_d: bool = False      #: the estimator also gets the detector's 3D keypoints
     detector: bool = False     #: no estimator: the detector's 3D keypoints are the row's output
+    truth: bool = False        #: no estimator: the tracker follows the ground truth itself
 
 
 def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) -> list[Row]:
@@ -79,6 +83,7 @@ def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) ->
     rows += [Row(f'physics-guided s={best_s} T=5 from {start:g} of the noise', replace(
         base, physics=True, sampler=SamplerConfig(5, best_s, start=start))) for start in (0.5, 0.25, 0.1)]
     rows.append(Row(DETECTOR_3D, base, detector=True))
+    rows.append(Row(TRUTH_TRACKED, replace(base, physics=True), truth=True))
     rows.append(Row(f'physics-guided s={best_s} T=5, with the detector\'s 3D', cfg(True, 5, best_s), three_d=True))
     no_blend = cfg(True, 5, best_s)
     rows.append(Row(f'physics-guided s={best_s} T=5, the detector\'s 3D in the encoder only (not blended)',
@@ -107,16 +112,19 @@ def _clip_job(args):
     clip = load_clip(clip_path)
     hum = subject_humanoid(body_json)
     kin = Kinematics(hum)
-    gt_q = clip['qpos'].astype(np.float64)
+    gt_q = native_q = clip['qpos'].astype(np.float64)
     contacts = clip['contacts']
     rate = float(clip.get('fps', 30.0))
+    at_camera = None
     if fps != rate:
         # the camera at another frame rate: the truth at its frame times (between the 30 fps frames)
         from .resample import interpolate_qpos
         t = np.arange(0.0, (len(gt_q) - 1) / rate + 1e-9, 1.0 / fps) * rate
         lo = np.minimum(np.floor(t).astype(int), len(gt_q) - 1)
         hi = np.minimum(lo + 1, len(gt_q) - 1)
-        gt_q = np.array([interpolate_qpos(gt_q[a], gt_q[b], float(w)) for a, b, w in zip(lo, hi, t - lo)])
+        at_camera = lambda q: np.array([interpolate_qpos(q[a], q[b], float(w))  # noqa: E731
+                                        for a, b, w in zip(lo, hi, t - lo)])
+        gt_q = at_camera(native_q)
         contacts = contacts[np.minimum(np.round(t).astype(int), len(contacts) - 1)]
     gt_joints, gt_coco, _ = kin(gt_q, lowest=True)
 
@@ -133,8 +141,23 @@ def _clip_job(args):
     # the detector's 3D goes as far as its 2D: none in frames without a detection
     landmarks[np.isnan(obs.keypoints[..., 2]).all(axis=1) | obs.dropped] = np.nan
     tracker = Tracker(hum, TrackerConfig())
+    in_view = ~(np.isnan(obs.keypoints[..., 2]).all(axis=1) | obs.dropped)
     out = {}
     for row in rows:
+        if row.truth:
+            # the tracker (the estimator's settings, at the networks' rate) follows the truth itself,
+            # scored on the frames the camera sees the person in
+            t0 = time.perf_counter()
+            tracker.reset()
+            res = tracker.simulate(native_q, commit=len(native_q))
+            sim_q, ok = res.qpos, np.asarray(res.success, bool)
+            if at_camera is not None:
+                sim_q = at_camera(sim_q)
+                ok = ok[np.minimum(np.round(t).astype(int), len(ok) - 1)]
+            joints, coco, lowest = kin(sim_q, lowest=True)
+            out[row.name] = {'joints': joints, 'coco': coco, 'lowest': lowest, 'have': in_view, 'success': ok,
+                             'wall': time.perf_counter() - t0}
+            continue
         if row.detector:
             have = np.isfinite(landmarks[:, 0, 0])
             out[row.name] = {'joints': None, 'coco': landmarks[..., :3], 'have': have, 'wall': 0.0,

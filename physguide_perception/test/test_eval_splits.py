@@ -87,7 +87,8 @@ def test_eval_at_60_fps_scores_every_frame_of_the_faster_camera(data, tmp_path):
     for fps in ('30', '60'):
         out = tmp_path / f'report{fps}.json'
         res = subprocess.run([sys.executable, '-m', 'physguide_bringup.cli', 'eval', '--split', 'val', '--data',
-                              str(data), '--rows', 'encoder + tracking', '--fps', fps, '--json', str(out),
+                              str(data), '--rows', 'encoder + tracking', 'ground truth + tracking', '--fps', fps,
+                              '--json', str(out),
                               '--workers', '2', '--no-progress'], capture_output=True, text=True, timeout=900)
         assert res.returncode == 0, res.stderr
         assert f'input at {fps} fps' in res.stdout
@@ -97,3 +98,10 @@ def test_eval_at_60_fps_scores_every_frame_of_the_faster_camera(data, tmp_path):
     assert abs(r60['frames'] - 2 * r30['frames']) <= 4              # twice the frames, each scored
     assert r60['frames_with_pose'] > 0.9 * 2 * r30['frames_with_pose']
     assert r60['pa_mpjpe'] < 1.2 * r30['pa_mpjpe'] and r60['success'] > r30['success'] - 0.1
+    # the tracker following the truth itself: the same frames, far closer than any estimate
+    for fps, report in reports.items():
+        est, truth = report['rows']
+        assert truth['row'].startswith('ground truth + tracking') and truth['physics']
+        assert truth['frames'] == est['frames'] and truth['frames_with_pose'] >= est['frames_with_pose']
+        assert truth['pa_mpjpe'] < 0.5 * est['pa_mpjpe'] and truth['success'] > 0.8, (fps, truth)
+        assert np.isfinite(truth['stance_ankle']) and truth['penetration'] < 5
