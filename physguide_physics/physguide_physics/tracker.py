@@ -9,6 +9,8 @@ MuJoCo steps per frame, 480 Hz by default, real gravity and floor contact):
   supply) is distributed, by least squares, to the feet that are on the floor in the
   simulation, and the hinge torques are corrected by those contact forces through the feet's
   Jacobians; the servos' damping on the reference velocity is added back;
+* optionally (``foot_hz``) swing-foot placement: hinge torques J^T F of each leg whose foot
+  is off the floor, F a PD toward the reference's ankle position;
 * a residual root force and torque (residual force control): a PD on the root's position and
   orientation error plus whatever part of the root wrench the feet cannot carry, clipped to
   ``residual_force`` times body weight and ``residual_torque`` times body weight times height.
@@ -65,6 +67,12 @@ class TrackerConfig:
     fall_height: float = 0.5          #: ... or when the pelvis is below this share of its reference height
     max_hinge_speed: float = 40.0     #: reference hinge speed above this (rad/s) is invalid
     max_root_speed: float = 15.0      #: reference root speed above this (m/s) is invalid
+    foot_hz: float = 0.0              #: swing-foot placement: a foot off the floor in the simulation is pulled
+                                      #: toward the reference's foot (world position of its ankle) by hinge
+                                      #: torques of its leg, J^T F with F a PD of this bandwidth on the
+                                      #: leg's mass; 0: off. For clean references (motion capture) 6 lands
+                                      #: the feet where they step; estimated references are better off
+                                      #: without it (their feet are less sure than their posture)
     reseed_on_floor: bool = True      #: (re-)seed with the lowest point on the floor, not only out of it: a
                                       #: reference floating above the floor would drop the character and fail again
     reseed_blend: int = 15            #: after a re-seed the published output (TrackResult.output) glides from
@@ -178,6 +186,14 @@ class Tracker:
         self._fmax = config.residual_force * self.mass * G
         self._tmax = config.residual_torque * self.mass * G * self.height
         self._err = np.zeros(3)
+        # swing-foot placement: per side the ankle site, the foot bodies and the leg's mass
+        self._feet = []
+        for side in ('left', 'right'):
+            bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f'{side}_{b}') for b in ('ankle', 'foot')]
+            hip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f'{side}_hip')
+            self._feet.append({'site': self.site_ids[JOINTS.index(f'{side}_ankle')], 'bodies': set(bodies),
+                               'mass': float(m.body_subtreemass[hip])})
+        self._jac_site = np.zeros((3, self.nv))
 
     def _tune_servos(self) -> np.ndarray:
         """Servo gains from the joint-space inertia at the rest pose (critically damped at
@@ -339,6 +355,31 @@ class Tracker:
             t *= self._tmax / tn
         return out
 
+    def _swing_feet(self, target: np.ndarray, target_vel: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Hinge torques (nv - 6,) pulling each foot that does not touch the floor toward its
+        reference ankle position ``target`` (2, 3; world) moving at ``target_vel`` (J^T F on the leg's
+        hinges, F a PD at ``foot_hz`` on the leg's mass); written into ``out``."""
+        mj, m, d = self._mj, self.model, self.data
+        out[:] = 0.0
+        touching = self._touching()
+        omega = 2 * np.pi * self.config.foot_hz
+        for k, foot in enumerate(self._feet):
+            if foot['bodies'] & touching:
+                continue
+            mj.mj_jacSite(m, d, self._jac_site, None, foot['site'])
+            pos = d.site_xpos[foot['site']]
+            vel = self._jac_site @ d.qvel
+            force = foot['mass'] * (omega ** 2 * (target[k] - pos) + 2 * omega * (target_vel[k] - vel))
+            out += self._jac_site[:, 6:].T @ force
+        return out
+
+    def _touching(self) -> set:
+        """Bodies in contact with the floor now."""
+        m, d = self.model, self.data
+        g1, g2 = d.contact.geom1, d.contact.geom2
+        on_floor = (g1 == self.floor) | (g2 == self.floor)
+        return set(m.geom_bodyid[np.where(g1 == self.floor, g2, g1)[on_floor]].tolist())
+
     # --- contacts ---------------------------------------------------------------------------------
     def contacts(self) -> list:
         """One ContactInfo per monitored body, from the current simulation state."""
@@ -444,12 +485,27 @@ class Tracker:
         last_out, last_ref = (self._last_out, self._last_ref) if not fresh else (None, None)
         prev_ref = prev if prev is not None else ref[0]
         res = np.zeros(6)
+        feet = cfg.foot_hz > 0
+        if feet:
+            swing = np.zeros(self.nv - 6)
+            ankles = [f['site'] for f in self._feet]
+            rd = self.ref_data
+            rd.qpos[:] = prev_ref
+            mj.mj_kinematics(self.ref_model, rd)
+            foot_prev = rd.site_xpos[ankles].copy()
         for k in range(n):
             if cfg.feedforward:
                 hinge_ff, extra = self._feedforward(ref[k], ref_qvel[k], ref_qacc[k])
             else:
                 hinge_ff, extra = np.zeros(self.nv - 6), np.zeros(6)
             d.qfrc_applied[6:] = hinge_ff
+            if feet:
+                rd = self.ref_data
+                rd.qpos[:] = ref[k]
+                mj.mj_kinematics(self.ref_model, rd)
+                foot_ref = rd.site_xpos[ankles].copy()
+                foot_vel = (foot_ref - foot_prev) * cfg.fps
+                foot_prev = foot_ref
             # servo targets move linearly from the previous frame's reference to this one's
             c0 = np.clip(prev_ref[7:], self.ctrl_lo, self.ctrl_hi)
             dc = (np.clip(ref[k, 7:], self.ctrl_lo, self.ctrl_hi) - c0) / cfg.substeps
@@ -457,6 +513,11 @@ class Tracker:
             for s in range(1, cfg.substeps + 1):
                 np.add(c0, s * dc, out=d.ctrl)
                 d.qfrc_applied[:6] = self._residual(qr, vr, extra, res)
+                if feet:
+                    # the reference foot moves linearly over the frame, like the servo targets
+                    goal = foot_ref - (1.0 - s / cfg.substeps) * foot_vel / cfg.fps
+                    np.clip(hinge_ff + self._swing_feet(goal, foot_vel, swing), -self.torque_limit,
+                            self.torque_limit, out=d.qfrc_applied[6:])
                 residuals[k] += res
                 mj.mj_step(m, d)
             residuals[k] /= cfg.substeps

@@ -201,3 +201,30 @@ def test_the_glide_after_a_reseed_stands_where_the_character_stands(standing):
           f'the character {1000 * sim_low[glided].max():.1f}')
     np.testing.assert_allclose(out_low[standing_frames], np.maximum(sim_low[standing_frames], 0.0), atol=1e-6)
     assert out_low.min() > -0.01
+
+
+def test_swing_feet_land_where_the_reference_steps(mocap_dir):
+    """Swing-foot placement (``foot_hz``, off by default): on a walk the simulated stance ankles
+    stand closer to the reference's, as often tracked, and feet on the floor get no pull."""
+    from dataclasses import replace
+    from physguide_physics.tracker import TrackerConfig
+    from physguide_physics.skeleton import JOINTS
+    canon = to_canonical(read_bvh(mocap_dir / 'cmu_iclone' / 'All_BVH' / 'subjects' / '007' / '007_03.bvh'))
+    pos = resample(canon.positions, canon.fps, 30.0)
+    hum = build_humanoid(BodyDims.fit(pos, canon.height_m))
+    rt = Retargeter(hum).retarget(pos, 30.0)
+    ankles = [JOINTS.index('left_ankle'), JOINTS.index('right_ankle')]
+    figures = {}
+    for hz in (0.0, 6.0):
+        res = Tracker(hum, replace(TrackerConfig(), foot_hz=hz)).simulate(
+            rt.qpos, commit=len(rt.qpos))
+        stance = metrics.stance_ankle_error(res.joints[:, ankles, 2], rt.joints[:, ankles, 2],
+                                            rt.contacts & res.success[:, None])
+        figures[hz] = (stance, res.success.mean())
+    (off, ok_off), (on, ok_on) = figures.values()
+    assert on < 0.8 * off and ok_on >= ok_off - 0.02, figures
+    # both feet on the floor: no pull at all
+    tr = Tracker(hum, replace(TrackerConfig(), foot_hz=6.0))
+    tr.simulate(np.tile(hum.rest_qpos(), (30, 1)), commit=30)       # stands on both feet
+    target = tr.data.site_xpos[[f['site'] for f in tr._feet]] + 0.1
+    assert np.all(tr._swing_feet(target, np.zeros((2, 3)), np.empty(tr.nv - 6)) == 0.0)
