@@ -139,9 +139,9 @@ def _clip_job(args):
     # those of the same seed without them)
     landmarks = observe_3d(gt_coco, camera, np.random.default_rng([seed, 3]), Landmark3DErrorModel(), fps=fps)
     # the detector's 3D goes as far as its 2D: none in frames without a detection
-    landmarks[np.isnan(obs.keypoints[..., 2]).all(axis=1) | obs.dropped] = np.nan
-    tracker = Tracker(hum, TrackerConfig())
     in_view = ~(np.isnan(obs.keypoints[..., 2]).all(axis=1) | obs.dropped)
+    landmarks[~in_view] = np.nan
+    tracker = Tracker(hum, TrackerConfig())
     out = {}
     for row in rows:
         if row.truth:
