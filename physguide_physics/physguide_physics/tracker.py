@@ -490,7 +490,7 @@ class Tracker:
             swing = np.zeros(self.nv - 6)
             ankles = [f['site'] for f in self._feet]
             rd = self.ref_data
-            rd.qpos[:] = prev_ref
+            rd.qpos[:] = last_ref if last_ref is not None else ref[0]     # the previous reference frame
             mj.mj_kinematics(self.ref_model, rd)
             foot_prev = rd.site_xpos[ankles].copy()
         for k in range(n):

@@ -228,3 +228,9 @@ def test_swing_feet_land_where_the_reference_steps(mocap_dir):
     tr.simulate(np.tile(hum.rest_qpos(), (30, 1)), commit=30)       # stands on both feet
     target = tr.data.site_xpos[[f['site'] for f in tr._feet]] + 0.1
     assert np.all(tr._swing_feet(target, np.zeros((2, 3)), np.empty(tr.nv - 6)) == 0.0)
+    # streaming: re-simulating the window from a commit gives the same frames again
+    tr = Tracker(hum, replace(TrackerConfig(), foot_hz=6.0))
+    tr.simulate(rt.qpos[:40], commit=20)
+    a, b = tr.simulate(rt.qpos[20:60], commit=0), tr.simulate(rt.qpos[20:60], commit=0)
+    np.testing.assert_array_equal(a.qpos, b.qpos)
+    assert a.success.all()
