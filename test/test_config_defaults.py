@@ -47,3 +47,20 @@ def test_live_graph_yaml_mirrors_the_declared_defaults(config):
                 assert value == want, f'{config}: {entry["name"]}.{name} = {value!r}, the node declares {want!r}'
             checked += 1
     assert checked > 5
+
+
+def test_the_swing_foot_parameter_reaches_the_tracker():
+    import rclpy
+    from rclpy.parameter import Parameter
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = load_class(lookup('physics_tracker'))(node_name='foot_hz_check', context=context,
+                                                     parameter_overrides=[Parameter('foot_hz', value=6.0)])
+        try:
+            assert node.tracker.config.foot_hz == 6.0
+            assert _declared('physics_tracker')['foot_hz'] == 0.0          # off by default
+        finally:
+            node.destroy_node()
+    finally:
+        context.try_shutdown()

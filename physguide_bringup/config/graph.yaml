@@ -70,5 +70,6 @@ physics_tracker:
     residual_force: 0.3     # residual root force bound x body weight (< 1: cannot float)
     residual_torque: 0.1    # residual root torque bound x body weight x height
     fail_error: 0.25        # m, mean joint distance at which a frame fails
+    foot_hz: 0.0            # swing-foot placement (Hz; 0: off; about 6 helps clean motion capture)
     frame_id: world
     publish_tf: true

@@ -72,6 +72,7 @@ physics_tracker:
     residual_force: 0.3
     residual_torque: 0.1
     fail_error: 0.25
+    foot_hz: 0.0            # swing-foot placement (Hz; 0: off; about 6 helps clean motion capture)
     frame_id: world
     publish_tf: true
 

@@ -66,6 +66,11 @@ class TrackerNode(CheckedParameters, Node):
         d('reseed_blend', defaults.reseed_blend, ParameterDescriptor(
             description='after a re-seed the published pose glides into the re-seeded character over up to this '
                         'many frames (0: it jumps)', integer_range=[IntegerRange(from_value=0, to_value=300)], **ro))
+        d('foot_hz', defaults.foot_hz, ParameterDescriptor(
+            description='swing-foot placement: a foot off the floor is pulled toward the reference\'s by its leg\'s '
+                        'hinges, a PD of this bandwidth (Hz); 0: off. About 6 helps clean motion capture; estimated '
+                        'motion is tracked better without it', floating_point_range=[
+                            FloatingPointRange(from_value=0.0, to_value=30.0)], **ro))
         d('frame_id', 'world', ParameterDescriptor(description='world frame of the outputs', **ro))
         d('publish_tf', True, ParameterDescriptor(description='publish world -> pelvis on /tf when tf2_ros '
                                                               'is installed'))
@@ -76,7 +81,7 @@ class TrackerNode(CheckedParameters, Node):
                             residual_force=float(gp('residual_force').value),
                             residual_torque=float(gp('residual_torque').value),
                             fail_error=float(gp('fail_error').value),
-                            reseed_blend=int(gp('reseed_blend').value))
+                            reseed_blend=int(gp('reseed_blend').value), foot_hz=float(gp('foot_hz').value))
         self.tracker = Tracker(self.humanoid, cfg)
         self.frame_id = gp('frame_id').value
         self._lock = threading.Lock()
