@@ -51,9 +51,10 @@ BODY12 = list(range(5, 17))
 HIPS = [11, 12]
 #: Name of the row that scores the detector's 3D keypoints themselves (no estimator).
 DETECTOR_3D = 'detector 3D (its own keypoints, no estimator)'
-#: Name of the row that tracks the ground truth itself: what the tracker alone allows (a floor
-#: for every physics row's error, the stance ankle's included).
-TRUTH_TRACKED = 'ground truth + tracking (no estimator: the tracker\'s floor)'
+#: Name of the row that tracks the ground truth itself: what the tracker alone makes of the raw
+#: truth (the estimator grounds and levels its windows before tracking them, so on a clip whose
+#: raw truth the character cannot follow an estimate can do better).
+TRUTH_TRACKED = 'ground truth + tracking (no estimator)'
 
 
 @dataclass(frozen=True)
