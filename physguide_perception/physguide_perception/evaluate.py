@@ -123,10 +123,11 @@ def _clip_job(args):
         t = np.arange(0.0, (len(gt_q) - 1) / rate + 1e-9, 1.0 / fps) * rate
         lo = np.minimum(np.floor(t).astype(int), len(gt_q) - 1)
         hi = np.minimum(lo + 1, len(gt_q) - 1)
+        nearest = np.minimum(np.round(t).astype(int), len(gt_q) - 1)     # the 30 fps frame nearest each
         at_camera = lambda q: np.array([interpolate_qpos(q[a], q[b], float(w))  # noqa: E731
                                         for a, b, w in zip(lo, hi, t - lo)])
         gt_q = at_camera(native_q)
-        contacts = contacts[np.minimum(np.round(t).astype(int), len(contacts) - 1)]
+        contacts = contacts[nearest]
     gt_joints, gt_coco, _ = kin(gt_q, lowest=True)
 
     rng = np.random.default_rng(seed)
@@ -154,7 +155,7 @@ def _clip_job(args):
             sim_q, ok = res.qpos, np.asarray(res.success, bool)
             if at_camera is not None:
                 sim_q = at_camera(sim_q)
-                ok = ok[np.minimum(np.round(t).astype(int), len(ok) - 1)]
+                ok = ok[nearest]
             joints, coco, lowest = kin(sim_q, lowest=True)
             out[row.name] = {'joints': joints, 'coco': coco, 'lowest': lowest, 'have': in_view, 'success': ok,
                              'wall': time.perf_counter() - t0}

@@ -319,18 +319,18 @@ class Tracker:
         hinge = tau[6:] + self.kv * v_ref[6:]
         return np.clip(hinge, -self.torque_limit, self.torque_limit), wrench
 
+    def _floor_contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Indices of the current contacts with the floor, and the body touching it in each."""
+        d = self.data
+        g1, g2 = d.contact.geom1, d.contact.geom2
+        on_floor = np.flatnonzero((g1 == self.floor) | (g2 == self.floor))
+        return on_floor, self.model.geom_bodyid[np.where(g1 == self.floor, g2, g1)[on_floor]]
+
     def _contact_points(self) -> list:
         """(position, body) of each current contact between a foot and the floor."""
-        d, m = self.data, self.model
-        out = []
-        for i in range(d.ncon):
-            c = d.contact[i]
-            if c.geom1 != self.floor and c.geom2 != self.floor:
-                continue
-            body = int(m.geom_bodyid[c.geom2 if c.geom1 == self.floor else c.geom1])
-            if body in self.foot_bodies:
-                out.append((np.array(c.pos), body))
-        return out
+        pos = self.data.contact.pos
+        return [(pos[i].copy(), int(body)) for i, body in zip(*self._floor_contacts())
+                if body in self.foot_bodies]
 
     def _residual(self, q_ref, v_ref, extra: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Residual root wrench (world force, body-frame torque as the free joint's dofs), bounded;
@@ -361,7 +361,7 @@ class Tracker:
         hinges, F a PD at ``foot_hz`` on the leg's mass); written into ``out``."""
         mj, m, d = self._mj, self.model, self.data
         out[:] = 0.0
-        touching = self._touching()
+        touching = set(self._floor_contacts()[1].tolist())
         omega = 2 * np.pi * self.config.foot_hz
         for k, foot in enumerate(self._feet):
             if foot['bodies'] & touching:
@@ -372,13 +372,6 @@ class Tracker:
             force = foot['mass'] * (omega ** 2 * (target[k] - pos) + 2 * omega * (target_vel[k] - vel))
             out += self._jac_site[:, 6:].T @ force
         return out
-
-    def _touching(self) -> set:
-        """Bodies in contact with the floor now."""
-        m, d = self.model, self.data
-        g1, g2 = d.contact.geom1, d.contact.geom2
-        on_floor = (g1 == self.floor) | (g2 == self.floor)
-        return set(m.geom_bodyid[np.where(g1 == self.floor, g2, g1)[on_floor]].tolist())
 
     # --- contacts ---------------------------------------------------------------------------------
     def contacts(self) -> list:
