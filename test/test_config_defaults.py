@@ -64,3 +64,20 @@ def test_the_swing_foot_parameter_reaches_the_tracker():
             node.destroy_node()
     finally:
         context.try_shutdown()
+
+
+def test_the_frame_grounding_parameter_reaches_the_estimator():
+    import rclpy
+    from rclpy.parameter import Parameter
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = load_class(lookup('motion_estimator'))(node_name='ground_band_check', context=context,
+                                                      parameter_overrides=[Parameter('ground_band', value=0.1)])
+        try:
+            assert node.cfg.ground_band == 0.1
+            assert _declared('motion_estimator')['ground_band'] == 0.0     # off by default
+        finally:
+            node.destroy_node()
+    finally:
+        context.try_shutdown()

@@ -294,7 +294,7 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
                             'smooth': rows[0].config.smooth, 'smooth_root': rows[0].config.smooth_root,
                             'min_keypoints': rows[0].config.min_keypoints, 'ground': rows[0].config.ground,
                             'ground_quantile': rows[0].config.ground_quantile,
-                            'level_feet': rows[0].config.level_feet},
+                            'level_feet': rows[0].config.level_feet, 'ground_band': rows[0].config.ground_band},
               'tracker': 'TrackerConfig defaults (residual force <= 0.3 m g, torque <= 0.1 m g H)',
               'seconds': round(time.time() - t0, 1)}
     if plots:

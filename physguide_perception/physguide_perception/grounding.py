@@ -41,6 +41,25 @@ def ground_to_floor(qpos: np.ndarray, lowest: np.ndarray, use: np.ndarray | None
     return q
 
 
+def ground_frames(qpos: np.ndarray, lowest: np.ndarray, band: float) -> np.ndarray:
+    """(N, nq) world qpos, (N,) height of each pose's lowest point (m) -> (N, nq), each frame whose
+    lowest point is within ``band`` of the floor (or under it) moved up or down onto it, and the
+    frames above the band (in the air: a jump, a step up) moved as their neighbours on the floor
+    are (linearly in between, held at the ends), so that a flight keeps its arc. What
+    :func:`ground_to_floor` leaves: one height per window puts a window on the floor, but its
+    frames still float and sink about it by the estimate's depth noise, and the character, which
+    cannot follow a floating reference, hops or loses its balance. Unchanged when no frame is
+    within the band, or ``band`` <= 0."""
+    q = np.array(qpos, dtype=np.float64, copy=True)
+    low = np.asarray(lowest, dtype=np.float64)
+    near = np.isfinite(low) & (low < band)
+    if band <= 0 or not near.any():
+        return q
+    t = np.arange(len(q))
+    q[:, 2] -= np.interp(t, t[near], low[near])
+    return q
+
+
 class StanceFeet:
     """Levelling the soles of a kinematic window's standing feet (mujoco kinematics).
 

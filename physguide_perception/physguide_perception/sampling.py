@@ -33,7 +33,7 @@ from physguide_physics.camera import Camera
 from .diffusion import MotionScheduler
 from .features import VALID, observation_features
 from .fusion import FusionConfig, LandmarkFusion, fit_root_to_keypoints
-from .grounding import StanceFeet, ground_to_floor
+from .grounding import StanceFeet, ground_frames, ground_to_floor
 from .keypoints import MIN_KEYPOINTS
 from .guidance import GRAD_DIM, condition, reprojection_gradient
 from .motion import SCALE, Kinematics, MotionCodec
@@ -201,6 +201,9 @@ class EstimatorConfig:
     ground_quantile: float = 0.2  #: the window's floor level: this quantile of its frames' lowest points
     level_feet: float = 1.0   #: turn each final window's standing feet this share of the way toward a level
                               #: sole before tracking (:class:`.grounding.StanceFeet`; 0: off)
+    ground_band: float = 0.0  #: then put each final frame whose lowest point is within this height (m) of the
+                              #: floor onto it, the frames above it moved as their neighbours
+                              #: (:func:`.grounding.ground_frames`; 0: off)
     root_fit: bool = False    #: move each final pose across the floor to where it projects best onto its
                               #: detections (:func:`.fusion.fit_root_to_keypoints`), before smoothing
 
@@ -218,6 +221,8 @@ class EstimatorConfig:
             raise ValueError(f'ground_quantile ({self.ground_quantile}) must be within 0..1')
         if not 0.0 <= self.level_feet <= 1.0:
             raise ValueError(f'level_feet ({self.level_feet}) must be within 0..1')
+        if not 0.0 <= self.ground_band <= 1.0:
+            raise ValueError(f'ground_band ({self.ground_band}) must be within 0..1 m')
         self.fusion.validate()
 
 
@@ -434,6 +439,9 @@ class SlidingWindowEstimator:
         kin = joined(decoded)
         if self.stance_feet is not None:       # standing judged over the whole window, history included
             kin = self.stance_feet(kin, NETWORK_RATE_HZ, c.level_feet, slice(first_open, None))
+        if c.ground_band > 0:                  # the open frames; the committed ones were put down before
+            _, _, lowest = self.kinematics(kin, lowest=True)
+            kin[first_open:] = ground_frames(kin, lowest, c.ground_band)[first_open:]
         kin = kin[first_open:]
         rec = {'stamps': list(stamps[:commit]), 'kin': [kin[k] for k in range(commit)],
                'detected': [bool(feats[first_open + k, VALID] > 0) for k in range(commit)]}

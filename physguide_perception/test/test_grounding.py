@@ -4,7 +4,7 @@ mujoco kinematics of the sample walk's humanoid), and the estimator doing it bef
 import numpy as np
 import pytest
 
-from physguide_perception.grounding import ground_to_floor
+from physguide_perception.grounding import ground_frames, ground_to_floor
 from physguide_perception.motion import Kinematics
 
 from walk_sample import load_sample_walk, load_sample_walk_qpos
@@ -60,6 +60,35 @@ def test_quantile_counted_frames_and_nothing_to_count(walk):
         ground_to_floor(win, low, quantile=1.5)
 
 
+def test_frames_near_the_floor_come_onto_it_and_a_flight_keeps_its_arc(walk):
+    """Per frame: the walk's 16 frames with their heights disturbed by a seeded +-3 cm (a single
+    camera's depth noise) and a hop of 25 cm in the middle: with a 10 cm band every frame near the
+    floor has its lowest point on it, the hop's frames move as the frames on the floor around
+    them do (the arc kept, 25 cm up), nothing moves across the floor or changes its pose; a band
+    of 0, or no frame within it, changes nothing."""
+    q, _, kin = walk
+    win = q[20:36].copy()
+    win[:, 2] -= _lowest(kin, win)                  # every frame on the floor
+    rng = np.random.default_rng(0)
+    noise = rng.uniform(-0.03, 0.03, len(win))
+    hop = np.zeros(len(win))
+    hop[6:10] = [0.15, 0.25, 0.25, 0.15]
+    win[:, 2] += noise + hop
+    low = _lowest(kin, win)
+    out = ground_frames(win, low, 0.10)
+    after = _lowest(kin, out)
+    air = hop > 0
+    print(f'lowest points {np.round(1000 * low).astype(int)} -> {np.round(1000 * after).astype(int)} mm')
+    np.testing.assert_allclose(after[~air], 0.0, atol=1e-9)
+    between = np.interp(np.flatnonzero(air), np.flatnonzero(~air), noise[~air])
+    np.testing.assert_allclose(after[air], hop[air] + noise[air] - between, atol=1e-9)
+    assert after[air].min() > 0.1
+    np.testing.assert_array_equal(out[:, :2], win[:, :2])
+    np.testing.assert_array_equal(out[:, 3:], win[:, 3:])
+    np.testing.assert_array_equal(ground_frames(win, low, 0.0), win)
+    np.testing.assert_array_equal(ground_frames(win, low + 0.5, 0.10), win)
+
+
 @pytest.mark.parametrize('raise_by', [0.0, 0.4])
 def test_the_estimator_puts_its_windows_on_the_floor(walk, raise_by):
     """The shipped networks on the sample walk's detections (denoised, T=5, without physics and so
@@ -75,21 +104,27 @@ def test_the_estimator_puts_its_windows_on_the_floor(walk, raise_by):
     believed = replace(cam, position=cam.position + np.array([0.0, 0.0, raise_by]))
     kin = Kinematics(hum)
     models = MotionModels()
-    medians = {}
-    for ground in (True, False):
-        est = SlidingWindowEstimator(models, hum, believed, EstimatorConfig(physics=False, ground=ground, sampler=SamplerConfig(5, 0)), seed=0)
+    medians, on_floor = {}, {}
+    for ground, band in ((True, 0.0), (False, 0.0), (True, 0.1)):
+        est = SlidingWindowEstimator(models, hum, believed, EstimatorConfig(physics=False, ground=ground, ground_band=band,
+                                                                            sampler=SamplerConfig(5, 0)), seed=0)
         est.reset()
         frames = []
         for f in range(len(kps)):
             frames += est.push(f, kps[f])
         frames += est.flush()
         q = np.array([fr.kinematic for fr in frames if fr.kinematic is not None and fr.status == 'ok'])
-        medians[ground] = float(np.median(_lowest(kin, q)))
-    print(f'camera {raise_by:.1f} m higher than believed: lowest point median {1000 * medians[True]:.1f} mm '
-          f'grounded, {1000 * medians[False]:.1f} mm not')
-    assert abs(medians[True]) < 0.02
+        low = _lowest(kin, q)
+        medians[ground, band] = float(np.median(low))
+        on_floor[ground, band] = float(np.mean(np.abs(low) < 1e-6))
+    print(f'camera {raise_by:.1f} m higher than believed: lowest point median {1000 * medians[True, 0.0]:.1f} mm '
+          f'grounded, {1000 * medians[False, 0.0]:.1f} mm not; frames on the floor {100 * on_floor[True, 0.0]:.0f} %, '
+          f'{100 * on_floor[True, 0.1]:.0f} % with each frame put down (ground_band 0.1)')
+    assert abs(medians[True, 0.0]) < 0.02
+    # each frame within the band comes down: the walk has no frame in the air
+    assert on_floor[True, 0.1] > 0.9 > on_floor[True, 0.0]
     if raise_by:
-        assert medians[False] > 0.5 * raise_by
+        assert medians[False, 0.0] > 0.5 * raise_by
 
 
 def test_standing_feet_are_levelled_and_swinging_feet_left_alone(walk):
@@ -141,3 +176,5 @@ def test_standing_feet_are_levelled_and_swinging_feet_left_alone(walk):
         feet(win, 30.0, 1.5)
     with pytest.raises(ValueError):
         EstimatorConfig(level_feet=-0.1).validate()
+    with pytest.raises(ValueError, match='ground_band'):
+        EstimatorConfig(ground_band=-0.1).validate()

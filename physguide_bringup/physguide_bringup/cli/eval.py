@@ -29,6 +29,8 @@ def cmd_eval(args) -> int:
             base = replace(base, ground_quantile=args.ground_quantile)
         if args.level_feet is not None:
             base = replace(base, level_feet=args.level_feet)
+        if args.ground_band is not None:
+            base = replace(base, ground_band=args.ground_band)
         if args.landmark_weight is not None:
             base = replace(base, fusion=replace(base.fusion, weight=args.landmark_weight))
         if args.landmark_depth_weight is not None:
@@ -144,6 +146,9 @@ def add_arguments(sub) -> None:
     ev.add_argument('--level-feet', type=float,
                     help='turn the standing feet of each final window this share of the way toward a level sole '
                          'before tracking (0..1; 0: off; the node\'s level_feet)')
+    ev.add_argument('--ground-band', type=float,
+                    help='then put each final frame whose lowest point is within this height (m) of the floor '
+                         'onto it, frames above it moved as their neighbours (0: off; the node\'s ground_band)')
     ev.add_argument('--cameras', default='users', choices=('users', 'tripod', 'handheld', 'elevated', 'low', 'classic'),
                     help='synthetic cameras: users\' cameras of every kind (portrait and landscape, 480p to 4K, '
                     '20 to 90 degrees), one kind of viewpoint, or classic (640x480, 45 to 75 degrees, 0.5 to 2 m '

@@ -311,6 +311,11 @@ class MotionEstimatorNode(CheckedParameters, Node):
                         'share of the way toward a level sole before tracking (0: off): COCO-17 has no heel '
                         'or toe, and the guessed feet stand toes-down',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)], **ro))
+        d('ground_band', e.ground_band, ParameterDescriptor(
+            description='then put each final frame whose lowest point is within this height (m) of the floor '
+                        'onto it, the frames above it (in the air) moved as their neighbours on the floor '
+                        '(0: off): a window on the floor still has frames that float and sink about it',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)], **ro))
         d('root_from_keypoints', e.root_fit, ParameterDescriptor(
             description='move each final pose across the floor (its height kept) to where it projects best onto '
                         'its detections, before smoothing and tracking', **ro))
@@ -336,6 +341,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
                                    ground=bool(gp('ground_reference')),
                                    ground_quantile=float(gp('ground_quantile')),
                                    level_feet=float(gp('level_feet')),
+                                   ground_band=float(gp('ground_band')),
                                    sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient')),
                                                          start=float(gp('start'))))
         self.cfg.validate()
