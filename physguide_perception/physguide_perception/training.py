@@ -13,7 +13,11 @@ N(0, I); plus a Gaussian likelihood term on x, so that sigma says how far mu is 
 sample loss alone sigma collapses to nothing, and Eq. 10's noise with it), and two terms the
 paper's losses lack and a single camera needs: the root position in the camera frame (in the
 normalized motion the depth is one channel of 136, and pelvis-relative joints ignore it) and
-joint velocities (the estimate jitters without them).
+joint velocities (the estimate jitters without them). Optionally (``w_foot_height``,
+``w_foot_vel``; both networks) the feet the truth stands on: their height over the pelvis along
+the world's up and their velocity, against the truth's (:func:`foot_losses`): the tracker
+stands the character on the floor, and an estimate whose stance feet hover or slide makes it
+lift them.
 
 Denoiser (Eq. 13, 14): x_0 loss plus the same joint, root, velocity and reprojection losses on
 the prediction.
@@ -53,6 +57,7 @@ import numpy as np
 import torch
 
 from physguide_physics.humanoid import BodyDims, build_humanoid
+from physguide_physics.skeleton import JOINTS
 from physguide_physics.synth import DetectorErrorModel, Landmark3DErrorModel, UserCameraSampler, observe, observe_3d
 from physguide_physics.tracker import Tracker, TrackerConfig
 
@@ -61,6 +66,9 @@ from .features import FEATURE_DIM, landmark_features, observation_features
 from .guidance import CONDITION_DIM, GRAD_DIM, GRADIENT, PRIOR, condition, reprojection_gradient
 from .models import Denoiser, DenoiserConfig, Encoder, EncoderConfig, widen_encoder_input
 from .motion import LOCAL_ROT, REFERENCE_HEIGHT, ROOT_ROT, SCALE, Kinematics, MotionCodec, body_tree
+
+#: The sites of the foot losses: ankles and toes, left then right (contact labels left, right).
+FEET = [JOINTS.index(j) for j in ('left_ankle', 'right_ankle', 'left_foot', 'right_foot')]
 
 
 class TrainingError(RuntimeError):
@@ -86,6 +94,9 @@ class EncoderTrainConfig:
     w_vel: float = 1000.0            #: joint velocities, (m / frame)^2 (1 / (3 cm)^2)
     w_reproj: float = 1000.0         #: Eq. 8, normalized image coordinates squared
     w_kl: float = 1e-3               #: Eq. 9
+    w_foot_height: float = 0.0       #: feet on the floor: height (along the world's up) of the ankle and toe
+                                     #: sites over the pelvis in the truth's stance frames, m^2
+    w_foot_vel: float = 0.0          #: ... and their velocity there, (m / frame)^2 (see kinematic_losses)
     w_nll: float = 0.1               #: Gaussian likelihood of x under N(mu, sigma): keeps sigma calibrated
     reproj_cap: float = 0.1          #: per-keypoint reprojection error cap (normalized coordinates)
     seed: int = 0
@@ -119,6 +130,8 @@ class DenoiserTrainConfig:
     w_root: float = 100.0
     w_vel: float = 1000.0
     w_reproj: float = 1000.0
+    w_foot_height: float = 0.0       #: as EncoderTrainConfig's
+    w_foot_vel: float = 0.0
     reproj_cap: float = 0.1
     seed: int = 1
     max_clips: int = 0
@@ -189,7 +202,7 @@ class WindowData:
         ``landmark_rate`` of the windows also gets the detector's 3D keypoints (``landmarks``, the
         features of :func:`.features.landmark_features`; zeros in the others)."""
         out = {k: [] for k in ('features', 'landmarks', 'keypoints', 'x', 'joints', 'qpos', 'height', 'offsets', 'camera',
-                               'window', 'body')}
+                               'window', 'body', 'contacts', 'up')}
         for i, s in (self.windows if windows is None else windows):
             c = self.clips[i]
             sl = slice(s, s + self.window)
@@ -206,6 +219,8 @@ class WindowData:
             out['qpos'].append(c['qpos'][sl])
             out['height'].append(c['height'])
             out['offsets'].append(c['offsets'])
+            out['contacts'].append(c['contacts'][sl])
+            out['up'].append(cam.rotation[:, 2])       # the world's up in the camera's frame
             out['body'].append(c['body'])
             out['camera'].append(cam)
             out['window'].append((i, s))
@@ -296,9 +311,31 @@ def kinematic_losses(x_pred_n, batch, fk: TorchKinematics, cfg) -> dict:
     w = kp[..., 2]
     l_reproj = (w * err).sum() / w.sum().clamp_min(1.0)
     mpjpe = rel.norm(dim=-1).mean()
-    return {'joint': w_joint * l_joint, 'root': cfg.w_root * l_root, 'vel': cfg.w_vel * l_vel,
-            'reproj': w_reproj * l_reproj, 'mpjpe_mm': 1000.0 * mpjpe,
-            'root_mm': 1000.0 * (joints[..., 0, :] - gt[..., 0, :]).norm(dim=-1).mean()}
+    out = {'joint': w_joint * l_joint, 'root': cfg.w_root * l_root, 'vel': cfg.w_vel * l_vel,
+           'reproj': w_reproj * l_reproj, 'mpjpe_mm': 1000.0 * mpjpe,
+           'root_mm': 1000.0 * (joints[..., 0, :] - gt[..., 0, :]).norm(dim=-1).mean()}
+    if cfg.w_foot_height > 0 or cfg.w_foot_vel > 0:
+        out.update(foot_losses(joints, gt, batch['contacts'], batch['up'], cfg))
+    return out
+
+
+def foot_losses(joints, gt, contacts, up, cfg) -> dict:
+    """The feet in the truth's stance (ankle and toe sites of a foot whose contact label is on):
+    their height over the pelvis along the world's up (the tracker stands the character on the
+    floor, so a stance foot the estimate holds up, or lets sink, is a foot the character lifts or a
+    step it misses) and their velocity (a stance foot slides in the estimate, not in the
+    simulation), against the truth's. joints, gt (B, H, 24, 3) camera frame; contacts (B, H, 2)
+    left, right; up (B, 3) the world's up in the camera frame. Both zero without stance frames."""
+    c = contacts[..., [0, 1, 0, 1]]                                    # (B, H, 4): FEET's order
+    pred, true = joints[..., FEET, :], gt[..., FEET, :]
+    u = up[:, None, None, :]
+    dh = ((pred - joints[..., :1, :]) * u).sum(-1) - ((true - gt[..., :1, :]) * u).sum(-1)
+    l_h = (c * dh ** 2).sum() / c.sum().clamp_min(1.0)
+    cv = c[:, 1:] * c[:, :-1]
+    dv = ((pred[:, 1:] - pred[:, :-1]) - (true[:, 1:] - true[:, :-1])) ** 2
+    l_v = (cv * dv.sum(-1)).sum() / cv.sum().clamp_min(1.0)
+    return {'foot_height': cfg.w_foot_height * l_h, 'foot_vel': cfg.w_foot_vel * l_v,
+            'stance_mm': 1000.0 * ((c * dh.abs()).sum() / c.sum().clamp_min(1.0))}
 
 
 def _tensors(d: dict, mean: np.ndarray, std: np.ndarray, idx=None) -> dict:
@@ -309,7 +346,9 @@ def _tensors(d: dict, mean: np.ndarray, std: np.ndarray, idx=None) -> dict:
             'x': torch.tensor((sel(d['x']) - mean) / std, dtype=f),
             'joints': torch.tensor(sel(d['joints']), dtype=f),
             'keypoints': torch.tensor(sel(d['keypoints']), dtype=f),
-            'offsets': torch.tensor(sel(d['offsets']), dtype=f)}
+            'offsets': torch.tensor(sel(d['offsets']), dtype=f),
+            'contacts': torch.tensor(sel(d['contacts']), dtype=f),
+            'up': torch.tensor(sel(d['up']), dtype=f)}
 
 
 def _plot(log: list[dict], keys: list[str], path: Path, title: str) -> None:
@@ -425,7 +464,7 @@ def encoder_losses(model: Encoder, batch: dict, fk: TorchKinematics, cfg: Encode
     kin = kinematic_losses(mean, batch, fk, cfg)
     l_kl = 0.5 * (mean ** 2 + std ** 2 - 1.0 - 2.0 * log_std).mean()
     total = (cfg.w_motion * l_motion + cfg.w_nll * l_nll + cfg.w_shape * l_shape + kin['joint'] + kin['root']
-             + kin['vel'] + kin['reproj'] + cfg.w_kl * l_kl)
+             + kin['vel'] + kin['reproj'] + kin.get('foot_height', 0.0) + kin.get('foot_vel', 0.0) + cfg.w_kl * l_kl)
     return {'total': total, 'motion': l_motion, 'nll': l_nll, 'shape': l_shape, 'kl': l_kl, **kin}
 
 
@@ -726,7 +765,8 @@ def denoiser_losses(model: Denoiser, batch: dict, alphas, fk, cfg: DenoiserTrain
     per = ((pred - x0) ** 2).mean(dim=(1, 2))
     l_x0 = per.mean()
     kin = kinematic_losses(pred, batch, fk, cfg)
-    total = l_x0 + kin['joint'] + kin['root'] + kin['vel'] + kin['reproj']
+    total = l_x0 + kin['joint'] + kin['root'] + kin['vel'] + kin['reproj'] + kin.get('foot_height', 0.0) \
+        + kin.get('foot_vel', 0.0)
     ng = guided.sum().clamp_min(1)
     return {'total': total, 'x0': l_x0, **kin,
             'x0_guided': (per * guided).sum() / ng, 'x0_plain': (per * ~guided).sum() / (b - guided.sum()).clamp_min(1)}

@@ -274,3 +274,37 @@ def test_a_detection_with_too_few_keypoints_is_filled_in(min_keypoints, status):
     assert all(fr.status == 'ok' for fr in out[:20] + out[23:])
     with pytest.raises(ValueError):
         EstimatorConfig(min_keypoints=0).validate()
+
+
+def test_the_foot_losses_count_only_the_truths_stance_feet():
+    """foot_losses: zero for a prediction equal to the truth; a stance foot held 5 cm up along the
+    world's up (not the camera's axes) costs w_foot_height x (5 cm)^2 and reads 50 mm, with no
+    velocity cost; the same foot sliding 1 cm a frame costs w_foot_vel x (1 cm)^2; whatever the
+    swinging foot does costs nothing."""
+    import torch
+    from types import SimpleNamespace
+
+    from physguide_physics.skeleton import JOINTS
+    from physguide_perception.training import foot_losses
+    cfg = SimpleNamespace(w_foot_height=2500.0, w_foot_vel=2500.0)
+    gen = torch.Generator().manual_seed(0)
+    gt = torch.randn(2, 8, 24, 3, generator=gen)
+    contacts = torch.zeros(2, 8, 2)
+    contacts[0, :4, 0] = 1.0                                 # the left foot stands in frames 0..3 of window 0
+    up = torch.tensor([[0.0, -0.6, -0.8], [0.0, -1.0, 0.0]])   # a camera looking down; y down
+    left = [JOINTS.index('left_ankle'), JOINTS.index('left_foot')]
+    right = [JOINTS.index('right_ankle'), JOINTS.index('right_foot')]
+    same = foot_losses(gt.clone(), gt, contacts, up, cfg)
+    assert all(float(v) == 0.0 for v in same.values())
+    lifted = gt.clone()
+    lifted[0, :, left] += 0.05 * up[0]
+    lifted[0, :, right] += torch.randn(8, 2, 3, generator=gen)      # the swinging foot: not counted
+    out = foot_losses(lifted, gt, contacts, up, cfg)
+    assert float(out['stance_mm']) == pytest.approx(50.0, rel=1e-4)
+    assert float(out['foot_height']) == pytest.approx(2500.0 * 0.05 ** 2, rel=1e-4)
+    assert float(out['foot_vel']) == pytest.approx(0.0, abs=1e-9)
+    sliding = gt.clone()
+    sliding[0, :, left, 0] += 0.01 * torch.arange(8.0)[:, None]
+    out = foot_losses(sliding, gt, contacts, up, cfg)
+    assert float(out['foot_vel']) == pytest.approx(2500.0 * 0.01 ** 2, rel=1e-4)
+    assert float(out['foot_height']) == pytest.approx(0.0, abs=1e-9)

@@ -43,7 +43,8 @@ def cmd_train_encoder(args) -> int:
     cfg = EncoderTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips,
                              window_stride=args.window_stride, windows_per_epoch=args.windows_per_epoch,
                              val_windows=args.val_windows, camera=camera_sampler(args.cameras),
-                             landmark_rate=args.landmark_rate, init=args.init or '', lr=args.lr)
+                             landmark_rate=args.landmark_rate, init=args.init or '', lr=args.lr,
+                             w_foot_height=args.w_foot_height, w_foot_vel=args.w_foot_vel)
     try:
         s = train_encoder(args.data, args.out, cfg, progress=not args.no_progress)
     except TrainingError as err:
@@ -67,7 +68,8 @@ def cmd_train_denoiser(args) -> int:
     from physguide_physics.synth import camera_sampler
     cfg = DenoiserTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips,
                               cache_windows=args.cache_windows, workers=args.workers, val_windows=args.val_windows,
-                              camera=camera_sampler(args.cameras), landmark_rate=args.landmark_rate)
+                              camera=camera_sampler(args.cameras), landmark_rate=args.landmark_rate,
+                              w_foot_height=args.w_foot_height, w_foot_vel=args.w_foot_vel)
     try:
         s = train_denoiser(args.data, args.out, cfg, progress=not args.no_progress)
     except TrainingError as err:
@@ -149,6 +151,12 @@ def add_arguments(sub) -> None:
         t.add_argument('--landmark-rate', type=float, default=0.5,
                        help='share of windows whose encoder input has the detector\'s 3D keypoints (synthetic, '
                        'synth.Landmark3DErrorModel; the rest are 2D alone; default 0.5)')
+        t.add_argument('--w-foot-height', type=float, default=0.0,
+                       help='weight of the stance feet\'s height over the pelvis (along the world\'s up) against the '
+                       'truth\'s, in the frames the truth stands on them (1 / m^2; default 0: off)')
+        t.add_argument('--w-foot-vel', type=float, default=0.0,
+                       help='weight of the stance feet\'s velocity against the truth\'s there (1 / (m/frame)^2; '
+                       'default 0: off)')
         t.add_argument('--val-windows', type=int, default=n_val,
                        help=f'validation windows, spread over the validation subjects (default {n_val}; 0: all)')
     te.add_argument('--windows-per-epoch', type=int, default=2048,
