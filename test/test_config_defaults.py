@@ -49,35 +49,28 @@ def test_live_graph_yaml_mirrors_the_declared_defaults(config):
     assert checked > 5
 
 
-def test_the_swing_foot_parameter_reaches_the_tracker():
+def _with_parameter(executable: str, name: str, value, read):
+    """``read(node)`` of the node started with the parameter ``name`` set to ``value``."""
     import rclpy
     from rclpy.parameter import Parameter
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
-        node = load_class(lookup('physics_tracker'))(node_name='foot_hz_check', context=context,
-                                                     parameter_overrides=[Parameter('foot_hz', value=6.0)])
+        node = load_class(lookup(executable))(node_name=f'{name}_check', context=context,
+                                             parameter_overrides=[Parameter(name, value=value)])
         try:
-            assert node.tracker.config.foot_hz == 6.0
-            assert _declared('physics_tracker')['foot_hz'] == 0.0          # off by default
+            return read(node)
         finally:
             node.destroy_node()
     finally:
         context.try_shutdown()
+
+
+def test_the_swing_foot_parameter_reaches_the_tracker():
+    assert _with_parameter('physics_tracker', 'foot_hz', 6.0, lambda n: n.tracker.config.foot_hz) == 6.0
+    assert _declared('physics_tracker')['foot_hz'] == 0.0          # off by default
 
 
 def test_the_frame_grounding_parameter_reaches_the_estimator():
-    import rclpy
-    from rclpy.parameter import Parameter
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        node = load_class(lookup('motion_estimator'))(node_name='ground_band_check', context=context,
-                                                      parameter_overrides=[Parameter('ground_band', value=0.1)])
-        try:
-            assert node.cfg.ground_band == 0.1
-            assert _declared('motion_estimator')['ground_band'] == 0.0     # off by default
-        finally:
-            node.destroy_node()
-    finally:
-        context.try_shutdown()
+    assert _with_parameter('motion_estimator', 'ground_band', 0.1, lambda n: n.cfg.ground_band) == 0.1
+    assert _declared('motion_estimator')['ground_band'] == 0.0     # off by default
