@@ -188,10 +188,10 @@ class Tracker:
         self._err = np.zeros(3)
         # swing-foot placement: per side the ankle site, the foot bodies and the leg's mass
         self._feet = []
-        for side in ('left', 'right'):
-            bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f'{side}_{b}') for b in ('ankle', 'foot')]
+        for k, side in enumerate(('left', 'right')):
             hip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f'{side}_hip')
-            self._feet.append({'site': self.site_ids[JOINTS.index(f'{side}_ankle')], 'bodies': set(bodies),
+            self._feet.append({'site': self.site_ids[JOINTS.index(f'{side}_ankle')],
+                               'bodies': set(self.foot_bodies[k::2]),       # its ankle and foot bodies
                                'mass': float(m.body_subtreemass[hip])})
         self._jac_site = np.zeros((3, self.nv))
 
@@ -492,10 +492,12 @@ class Tracker:
             else:
                 hinge_ff, extra = np.zeros(self.nv - 6), np.zeros(6)
             d.qfrc_applied[6:] = hinge_ff
+            # the reference frame's sites: the tracking error's, and the swing feet's targets
+            rd = self.ref_data
+            rd.qpos[:] = ref[k]
+            mj.mj_kinematics(self.ref_model, rd)
+            ref_sites = self._sites(rd)
             if feet:
-                rd = self.ref_data
-                rd.qpos[:] = ref[k]
-                mj.mj_kinematics(self.ref_model, rd)
                 foot_ref = rd.site_xpos[ankles].copy()
                 foot_vel = (foot_ref - foot_prev) * cfg.fps
                 foot_prev = foot_ref
@@ -518,10 +520,6 @@ class Tracker:
             sites = self._sites(d)
             ok_state = np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and \
                 d.warning[mj.mjtWarning.mjWARN_BADQACC].number == 0
-            rd = self.ref_data
-            rd.qpos[:] = ref[k]
-            mj.mj_kinematics(self.ref_model, rd)
-            ref_sites = self._sites(rd)
             err = float(np.linalg.norm(sites - ref_sites, axis=1).mean()) if ok_state else np.inf
             reason = 'ok'
             if not valid[k]:
