@@ -35,11 +35,10 @@ from pathlib import Path
 import numpy as np
 
 from physguide_physics import metrics
-from physguide_physics.skeleton import JOINTS
+from physguide_physics.skeleton import FEET
 
 from .sampling import EstimatorConfig, LocalTracker, SamplerConfig, SlidingWindowEstimator
 
-FEET = [JOINTS.index(j) for j in ('left_ankle', 'right_ankle', 'left_foot', 'right_foot')]
 ANKLES = FEET[:2]
 METRICS = ('mpjpe', 'pa_mpjpe', 'root_error', 'e_s', 'sigma_s', 'accel_error', 'foot_skating', 'penetration',
            'floating', 'stance_ankle')

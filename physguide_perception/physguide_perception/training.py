@@ -57,7 +57,7 @@ import numpy as np
 import torch
 
 from physguide_physics.humanoid import BodyDims, build_humanoid
-from physguide_physics.skeleton import JOINTS
+from physguide_physics.skeleton import FEET
 from physguide_physics.synth import DetectorErrorModel, Landmark3DErrorModel, UserCameraSampler, observe, observe_3d
 from physguide_physics.tracker import Tracker, TrackerConfig
 
@@ -66,9 +66,6 @@ from .features import FEATURE_DIM, landmark_features, observation_features
 from .guidance import CONDITION_DIM, GRAD_DIM, GRADIENT, PRIOR, condition, reprojection_gradient
 from .models import Denoiser, DenoiserConfig, Encoder, EncoderConfig, widen_encoder_input
 from .motion import LOCAL_ROT, REFERENCE_HEIGHT, ROOT_ROT, SCALE, Kinematics, MotionCodec, body_tree
-
-#: The sites of the foot losses: ankles and toes, left then right (contact labels left, right).
-FEET = [JOINTS.index(j) for j in ('left_ankle', 'right_ankle', 'left_foot', 'right_foot')]
 
 
 class TrainingError(RuntimeError):
@@ -338,6 +335,12 @@ def foot_losses(joints, gt, contacts, up, cfg) -> dict:
             'stance_mm': 1000.0 * ((c * dh.abs()).sum() / c.sum().clamp_min(1.0))}
 
 
+def kinematic_total(kin: dict):
+    """The sum of the weighted terms of :func:`kinematic_losses` that training minimizes (the foot
+    terms when present; the millimetre figures are not part of it)."""
+    return sum(kin[k] for k in ('joint', 'root', 'vel', 'reproj', 'foot_height', 'foot_vel') if k in kin)
+
+
 def _tensors(d: dict, mean: np.ndarray, std: np.ndarray, idx=None) -> dict:
     sel = (lambda a: a) if idx is None else (lambda a: a[idx])
     f = torch.float32
@@ -463,8 +466,8 @@ def encoder_losses(model: Encoder, batch: dict, fk: TorchKinematics, cfg: Encode
     l_shape = ((fk.denorm(mean)[..., SCALE] - scale_gt) ** 2).mean()
     kin = kinematic_losses(mean, batch, fk, cfg)
     l_kl = 0.5 * (mean ** 2 + std ** 2 - 1.0 - 2.0 * log_std).mean()
-    total = (cfg.w_motion * l_motion + cfg.w_nll * l_nll + cfg.w_shape * l_shape + kin['joint'] + kin['root']
-             + kin['vel'] + kin['reproj'] + kin.get('foot_height', 0.0) + kin.get('foot_vel', 0.0) + cfg.w_kl * l_kl)
+    total = (cfg.w_motion * l_motion + cfg.w_nll * l_nll + cfg.w_shape * l_shape + kinematic_total(kin)
+             + cfg.w_kl * l_kl)
     return {'total': total, 'motion': l_motion, 'nll': l_nll, 'shape': l_shape, 'kl': l_kl, **kin}
 
 
@@ -765,8 +768,7 @@ def denoiser_losses(model: Denoiser, batch: dict, alphas, fk, cfg: DenoiserTrain
     per = ((pred - x0) ** 2).mean(dim=(1, 2))
     l_x0 = per.mean()
     kin = kinematic_losses(pred, batch, fk, cfg)
-    total = l_x0 + kin['joint'] + kin['root'] + kin['vel'] + kin['reproj'] + kin.get('foot_height', 0.0) \
-        + kin.get('foot_vel', 0.0)
+    total = l_x0 + kinematic_total(kin)
     ng = guided.sum().clamp_min(1)
     return {'total': total, 'x0': l_x0, **kin,
             'x0_guided': (per * guided).sum() / ng, 'x0_plain': (per * ~guided).sum() / (b - guided.sum()).clamp_min(1)}

@@ -30,12 +30,11 @@ from . import metrics
 from .dataset import load_clip
 from .body import body_from_json
 from .humanoid import build_humanoid
-from .skeleton import JOINTS
+from .skeleton import FEET, JOINTS
 from .tracker import Tracker, TrackerConfig
 
 CONDITIONS = ('clean', 'angle_noise', 'jitter', 'height+5', 'height-5', 'height+10', 'height-10',
               'foot_sliding')
-FEET = [JOINTS.index(j) for j in ('left_ankle', 'right_ankle', 'left_foot', 'right_foot')]
 
 
 def perturb(ref: np.ndarray, condition: str, rng: np.random.Generator, fps: float = 30.0) -> np.ndarray:

@@ -21,6 +21,9 @@ PARENTS = (-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18,
 
 NUM_JOINTS = len(JOINTS)
 
+#: Indices in :data:`JOINTS` of the joints on the feet: the ankles, then the toes (left, right each).
+FEET = tuple(JOINTS.index(j) for j in ('left_ankle', 'right_ankle', 'left_foot', 'right_foot'))
+
 
 class SkeletonError(ValueError):
     """A joint name or array that does not fit the canonical skeleton."""
