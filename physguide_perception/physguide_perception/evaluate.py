@@ -37,7 +37,7 @@ import numpy as np
 from physguide_physics import metrics
 from physguide_physics.skeleton import FEET
 
-from .sampling import EstimatorConfig, LocalTracker, SamplerConfig, SlidingWindowEstimator
+from .sampling import EstimatorConfig, LocalTracker, SlidingWindowEstimator
 
 ANKLES = FEET[:2]
 METRICS = ('mpjpe', 'pa_mpjpe', 'root_error', 'e_s', 'sigma_s', 'accel_error', 'foot_skating', 'penetration',
@@ -67,8 +67,12 @@ class Row:
 
 def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) -> list[Row]:
     """The paper's ablation rows (Tables 3 and 4), on our streaming estimator."""
+    def sampler(steps, guided, gradient=True, sample=True, start=1.0):
+        # the row's chain; the base's other sampler settings (mirror) kept
+        return replace(base.sampler, steps=steps, guided=guided, gradient=gradient, sample=sample, start=start)
+
     def cfg(physics, steps, guided, gradient=True):
-        return replace(base, physics=physics, sampler=SamplerConfig(steps, guided, gradient))
+        return replace(base, physics=physics, sampler=sampler(steps, guided, gradient))
     rows = [Row('encoder sample', cfg(False, 0, 0)),
             Row('encoder + tracking (post-processing)', cfg(True, 0, 0)),
             Row('encoder + denoise T=5, no physics', cfg(False, 5, 0)),
@@ -78,10 +82,10 @@ def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) ->
     rows += [Row(f'physics-guided s={min(best_s, T)} T={T}', cfg(True, T, min(best_s, T))) for T in (3, 7, 10)]
     rows.append(Row(f'physics-guided s={best_s} T=5, no smoothing',
                     replace(cfg(True, 5, best_s), smooth=0.0, smooth_root=0.0)))
-    from_mean = replace(base, physics=True, sampler=SamplerConfig(5, best_s, sample=False))
+    from_mean = replace(base, physics=True, sampler=sampler(5, best_s, sample=False))
     rows.append(Row(f'physics-guided s={best_s} T=5 from the encoder mean', from_mean))
     rows += [Row(f'physics-guided s={best_s} T=5 from {start:g} of the noise', replace(
-        base, physics=True, sampler=SamplerConfig(5, best_s, start=start))) for start in (0.5, 0.25, 0.1)]
+        base, physics=True, sampler=sampler(5, best_s, start=start))) for start in (0.5, 0.25, 0.1)]
     rows.append(Row(DETECTOR_3D, base, detector=True))
     rows.append(Row(TRUTH_TRACKED, replace(base, physics=True), truth=True))
     rows.append(Row(f'physics-guided s={best_s} T=5, with the detector\'s 3D', cfg(True, 5, best_s), three_d=True))
@@ -92,7 +96,7 @@ def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) ->
                     three_d=True))
     rows.append(Row('encoder sample, with the detector\'s 3D', cfg(False, 0, 0), three_d=True))
     rows.append(Row('encoder sample + tracking (post), with the detector\'s 3D', cfg(True, 0, 0), three_d=True))
-    mean_tracked = replace(base, physics=True, sampler=SamplerConfig(0, 0, sample=False))
+    mean_tracked = replace(base, physics=True, sampler=sampler(0, 0, sample=False))
     rows.append(Row('encoder mean + tracking (post), with the detector\'s 3D', mean_tracked, three_d=True))
     rows.append(Row('encoder mean (not a sample) + tracking (post-processing)', mean_tracked))
     return rows
@@ -293,7 +297,8 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
                             'smooth': rows[0].config.smooth, 'smooth_root': rows[0].config.smooth_root,
                             'min_keypoints': rows[0].config.min_keypoints, 'ground': rows[0].config.ground,
                             'ground_quantile': rows[0].config.ground_quantile,
-                            'level_feet': rows[0].config.level_feet, 'ground_band': rows[0].config.ground_band},
+                            'level_feet': rows[0].config.level_feet, 'ground_band': rows[0].config.ground_band,
+                            'mirror': rows[0].config.sampler.mirror},
               'tracker': 'TrackerConfig defaults (residual force <= 0.3 m g, torque <= 0.1 m g H)',
               'seconds': round(time.time() - t0, 1)}
     if plots:

@@ -7,6 +7,8 @@ motion x_t, and the denoiser gets the tracked motion as its input together with 
 condition c_t (features, encoder mean, reprojection gradient of the tracked joints, success mask; see
 :mod:`.guidance`); the reverse step then starts from the tracked motion (Eq. 11). In the
 other steps the gradient and the mask are zeros. ``steps = 0`` returns the encoder sample itself.
+With ``SamplerConfig.mirror`` (the default ``'all'``) the encoder and the denoiser also see the
+window's mirror image, and their answers are averaged with its reflected ones (:mod:`.mirror`).
 
 The tracker is a callback (:class:`TrackerBackend`): the in-process
 :class:`~physguide_physics.tracker.Tracker` (:class:`LocalTracker`) or the ``track_motion``
@@ -36,12 +38,17 @@ from .fusion import FusionConfig, LandmarkFusion, fit_root_to_keypoints
 from .grounding import StanceFeet, ground_frames, ground_to_floor
 from .keypoints import MIN_KEYPOINTS
 from .guidance import GRAD_DIM, condition, reprojection_gradient
+from .mirror import mirror_blend, mirror_condition, mirror_features, mirror_keypoints_3d, mirror_motion
 from .motion import SCALE, Kinematics, MotionCodec
 from .runtime import MotionModels
 
 
 #: frame rate of the networks' windows (the training data's; other camera rates are resampled to it)
 NETWORK_RATE_HZ = 30.0
+
+
+#: what ``SamplerConfig.mirror`` averages over the mirror image
+MIRROR_MODES = ('off', 'encoder', 'all')
 
 
 @dataclass(frozen=True)
@@ -54,6 +61,13 @@ class SamplerConfig:
     sample: bool = True       #: start from a sample of the encoder's Gaussians (False: their mean)
     start: float = 1.0        #: where on the noise schedule the reverse chain starts (1: pure noise of the
                               #: encoder's Gaussians, Eq. 10; below: the encoder's mean noised to that level)
+    mirror: str = 'all'       #: also run the networks on the window's mirror image and average the two
+                              #: answers (:mod:`.mirror`): 'all' (the encoder's Gaussians and the denoiser's
+                              #: predictions; chosen on validation, see the README), 'encoder', 'off'
+
+    def validate(self) -> None:
+        if self.mirror not in MIRROR_MODES:
+            raise ValueError(f"mirror must be one of {', '.join(MIRROR_MODES)}, got {self.mirror!r}")
 
 
 @dataclass
@@ -135,6 +149,29 @@ def smooth_motion(qpos: np.ndarray, sigma: float, root_sigma: float | None = Non
     return out
 
 
+def _encode(models: MotionModels, window: WindowInput, mirror: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The encoder's Gaussians (normalized) of the window; with ``mirror`` blended per frame with the
+    mirror image's, reflected back (:func:`.mirror.mirror_blend`)."""
+    mu, sigma = models.encode(window.features, window.landmarks)
+    if not mirror:
+        return mu, sigma
+    mu_m, sigma_m = models.encode(mirror_features(window.features), mirror_keypoints_3d(window.landmarks))
+    mu_back = mirror_motion(models.denormalize(mu_m))
+    sigma_back = np.abs(mirror_motion(sigma_m * models.std))      # a signed permutation
+    w = mirror_blend(models.denormalize(mu), mu_back, sigma * models.std, sigma_back)[:, None]
+    return w * mu + (1 - w) * models.normalize(mu_back), w * sigma + (1 - w) * sigma_back / models.std
+
+
+def _denoise(models: MotionModels, x_in: np.ndarray, t: int, cond: np.ndarray, mirror: bool) -> np.ndarray:
+    """The denoiser's x_0 (normalized); with ``mirror`` averaged with its answer on the mirror image."""
+    x0 = models.denoise(x_in, t, cond)
+    if not mirror:
+        return x0
+    flip = lambda xn: models.normalize(mirror_motion(models.denormalize(xn)))  # noqa: E731
+    x0_m = models.denoise(flip(x_in), t, mirror_condition(cond, models.normalize, models.denormalize))
+    return 0.5 * (x0 + flip(x0_m))
+
+
 def guided_sample(models: MotionModels, window: WindowInput, camera: Camera, codec: MotionCodec,
                   kinematics: Kinematics, cfg: SamplerConfig, rng: np.random.Generator,
                   track=None) -> np.ndarray:
@@ -145,7 +182,7 @@ def guided_sample(models: MotionModels, window: WindowInput, camera: Camera, cod
     """
     if cfg.guided > cfg.steps:
         raise ValueError(f'guided steps ({cfg.guided}) cannot exceed steps ({cfg.steps})')
-    mu, sigma = models.encode(window.features, window.landmarks)
+    mu, sigma = _encode(models, window, cfg.mirror != 'off')
     x = mu + sigma * rng.standard_normal(mu.shape) if cfg.sample else mu
     if cfg.steps == 0:
         return models.denormalize(x)
@@ -170,7 +207,7 @@ def guided_sample(models: MotionModels, window: WindowInput, camera: Camera, cod
             cond = condition(window.features, mu, grad, out.success)
         else:
             x_in, cond = x, plain
-        x0 = models.denoise(x_in, int(t), cond)
+        x0 = _denoise(models, x_in, int(t), cond, cfg.mirror == 'all')
         noise = mu + sigma * rng.standard_normal(mu.shape) if models.scheduler_config.eta > 0 else None
         x = sched.step(x0, int(t), x_in, noise).prev_sample
     return models.denormalize(x)
@@ -223,6 +260,7 @@ class EstimatorConfig:
             raise ValueError(f'level_feet ({self.level_feet}) must be within 0..1')
         if not 0.0 <= self.ground_band <= 1.0:
             raise ValueError(f'ground_band ({self.ground_band}) must be within 0..1 m')
+        self.sampler.validate()
         self.fusion.validate()
 
 

@@ -31,6 +31,8 @@ def cmd_eval(args) -> int:
             base = replace(base, level_feet=args.level_feet)
         if args.ground_band is not None:
             base = replace(base, ground_band=args.ground_band)
+        if args.mirror is not None:
+            base = replace(base, sampler=replace(base.sampler, mirror=args.mirror))
         if args.landmark_weight is not None:
             base = replace(base, fusion=replace(base.fusion, weight=args.landmark_weight))
         if args.landmark_depth_weight is not None:
@@ -149,6 +151,10 @@ def add_arguments(sub) -> None:
     ev.add_argument('--ground-band', type=float,
                     help='then put each final frame whose lowest point is within this height (m) of the floor '
                          'onto it, frames above it moved as their neighbours (0: off; the node\'s ground_band)')
+    ev.add_argument('--mirror', choices=('off', 'encoder', 'all'),
+                    help='also run the networks on each window\'s mirror image and average the two answers: '
+                         'encoder (its Gaussians), all (the denoiser\'s predictions too) or off (the node\'s '
+                         'mirror)')
     ev.add_argument('--cameras', default='users', choices=('users', 'tripod', 'handheld', 'elevated', 'low', 'classic'),
                     help='synthetic cameras: users\' cameras of every kind (portrait and landscape, 480p to 4K, '
                     '20 to 90 degrees), one kind of viewpoint, or classic (640x480, 45 to 75 degrees, 0.5 to 2 m '

@@ -233,6 +233,10 @@ class MotionEstimatorNode(CheckedParameters, Node):
             description='where on the noise schedule the reverse chain starts: 1 from pure noise of the encoder\'s '
                         'Gaussians; below 1 from the encoder\'s estimate noised to that level (the chain refines it)',
             floating_point_range=[FloatingPointRange(from_value=0.01, to_value=1.0)], **ro))
+        d('mirror', s.mirror, ParameterDescriptor(
+            description='also run the networks on each window\'s mirror image (left and right swapped) and average '
+                        'the two answers: encoder (its Gaussians), all (the denoiser\'s predictions too) or off',
+            **ro))
         d('physics', e.physics, ParameterDescriptor(description='commit through the tracker (false: kinematic '
                                                                 'output only, no joint_states)', **ro))
         d('max_gap', e.max_gap, ParameterDescriptor(description='frames without a detection before the '
@@ -343,7 +347,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
                                    level_feet=float(gp('level_feet')),
                                    ground_band=float(gp('ground_band')),
                                    sampler=SamplerConfig(int(gp('steps')), int(gp('guided')), bool(gp('gradient')),
-                                                         start=float(gp('start'))))
+                                                         start=float(gp('start')), mirror=str(gp('mirror'))))
         self.cfg.validate()
         if self.cfg.sampler.guided > self.cfg.sampler.steps:
             raise ValueError(f'guided ({self.cfg.sampler.guided}) must not exceed steps ({self.cfg.sampler.steps})')
@@ -498,6 +502,8 @@ class MotionEstimatorNode(CheckedParameters, Node):
                 + (self.estimator.pending if self.estimator is not None else 0))
 
     def destroy_node(self):
+        if not hasattr(self, '_stop'):           # __init__ refused its parameters before the worker existed
+            return super().destroy_node()
         self._stop.set()
         self._queue.put(('stop', None))
         if self._world_seen is not None:
