@@ -39,7 +39,7 @@ motion_estimator:
     steps: 5                # reverse diffusion steps T
     guided: 1               # physics-guided steps s (the last s of T; the best of the measured s)
     gradient: true          # reprojection gradient in the denoiser's condition
-    mirror: all             # average the networks over each window's mirror image: all, encoder or off
+    mirror: all             # average the networks over each window's mirror image: all, encoder or none
     physics: true           # false: kinematic output only (motion/kinematic), no tracking
     max_gap: 15             # frames without a detection before the person counts as gone
     min_keypoints: 8        # keypoints a detection needs to count (fewer: treated as missing)

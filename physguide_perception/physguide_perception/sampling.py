@@ -48,7 +48,7 @@ NETWORK_RATE_HZ = 30.0
 
 
 #: what ``SamplerConfig.mirror`` averages over the mirror image
-MIRROR_MODES = ('off', 'encoder', 'all')
+MIRROR_MODES = ('none', 'encoder', 'all')
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,8 @@ class SamplerConfig:
                               #: encoder's Gaussians, Eq. 10; below: the encoder's mean noised to that level)
     mirror: str = 'all'       #: also run the networks on the window's mirror image and average the two
                               #: answers (:mod:`.mirror`): 'all' (the encoder's Gaussians and the denoiser's
-                              #: predictions; chosen on validation, see the README), 'encoder', 'off'
+                              #: predictions; chosen on validation, see the README), 'encoder', 'none'
+                              #: (not 'off': YAML reads that as false)
 
     def validate(self) -> None:
         if self.mirror not in MIRROR_MODES:
@@ -182,7 +183,7 @@ def guided_sample(models: MotionModels, window: WindowInput, camera: Camera, cod
     """
     if cfg.guided > cfg.steps:
         raise ValueError(f'guided steps ({cfg.guided}) cannot exceed steps ({cfg.steps})')
-    mu, sigma = _encode(models, window, cfg.mirror != 'off')
+    mu, sigma = _encode(models, window, cfg.mirror != 'none')
     x = mu + sigma * rng.standard_normal(mu.shape) if cfg.sample else mu
     if cfg.steps == 0:
         return models.denormalize(x)

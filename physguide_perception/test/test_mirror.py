@@ -109,16 +109,16 @@ def test_mirror_averaging_answers_the_mirror_image_with_the_mirrored_answer(walk
         return have, np.array([fr.kinematic for fr in frames if fr.kinematic is not None])
 
     gaps = {}
-    for mode in ('off', mirror):
+    for mode in ('none', mirror):
         have, q = estimate(kps, mode)
         have_twin, q_twin = estimate(twin_kps, mode)
         np.testing.assert_array_equal(have, have_twin)
         gaps[mode] = np.abs(_camera_sites(kin, q_twin, cam) - _camera_sites(kin, q, cam)[:, COCO_MIRROR] * REFLECT)
     print(f'mirror {mirror}, T={steps}: the mirror image\'s estimate against the reflected estimate, largest / mean '
           f'difference {1e3 * gaps[mirror].max():.2f} / {1e3 * gaps[mirror].mean():.3f} mm; one pass: '
-          f'{1e3 * gaps["off"].max():.0f} / {1e3 * gaps["off"].mean():.1f} mm')
+          f'{1e3 * gaps["none"].max():.0f} / {1e3 * gaps["none"].mean():.1f} mm')
     assert gaps[mirror].max() < 5e-3
-    assert gaps['off'].mean() > 10 * gaps[mirror].mean()
+    assert gaps['none'].mean() > 10 * gaps[mirror].mean()
 
 
 def test_the_mirror_setting_is_checked():

@@ -151,10 +151,10 @@ def add_arguments(sub) -> None:
     ev.add_argument('--ground-band', type=float,
                     help='then put each final frame whose lowest point is within this height (m) of the floor '
                          'onto it, frames above it moved as their neighbours (0: off; the node\'s ground_band)')
-    ev.add_argument('--mirror', choices=('off', 'encoder', 'all'),
+    ev.add_argument('--mirror', choices=('all', 'encoder', 'none'),
                     help='also run the networks on each window\'s mirror image and average the two answers: '
-                         'encoder (its Gaussians), all (the denoiser\'s predictions too) or off (the node\'s '
-                         'mirror)')
+                         'all (the encoder\'s Gaussians and the denoiser\'s predictions; the default), encoder or none '
+                         '(the node\'s mirror)')
     ev.add_argument('--cameras', default='users', choices=('users', 'tripod', 'handheld', 'elevated', 'low', 'classic'),
                     help='synthetic cameras: users\' cameras of every kind (portrait and landscape, 480p to 4K, '
                     '20 to 90 degrees), one kind of viewpoint, or classic (640x480, 45 to 75 degrees, 0.5 to 2 m '

@@ -235,7 +235,8 @@ class MotionEstimatorNode(CheckedParameters, Node):
             floating_point_range=[FloatingPointRange(from_value=0.01, to_value=1.0)], **ro))
         d('mirror', s.mirror, ParameterDescriptor(
             description='also run the networks on each window\'s mirror image (left and right swapped) and average '
-                        'the two answers: encoder (its Gaussians), all (the denoiser\'s predictions too) or off',
+                        'the two answers: all (the encoder\'s Gaussians and the denoiser\'s predictions), encoder '
+                        'or none',
             **ro))
         d('physics', e.physics, ParameterDescriptor(description='commit through the tracker (false: kinematic '
                                                                 'output only, no joint_states)', **ro))
