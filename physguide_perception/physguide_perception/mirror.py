@@ -19,18 +19,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from physguide_physics.rotations import sixd_to_matrix
+
 from .features import FEATURE_DIM
 from .guidance import GRADIENT, PRIOR
+from .keypoints import COCO17
 from .motion import HINGED_BODIES, LOCAL_ROT, MOTION_DIM, ROOT_ROT
 
 #: pelvis orientations of the two answers this far apart (degrees) or nearer are averaged; from
 #: :data:`APART_DEG` on, the more confident answer alone is kept (in between: a ramp)
 AGREE_DEG = 30.0
 APART_DEG = 60.0
-
-#: COCO-17 index of each keypoint's mirror twin (nose and the left/right pairs).
-COCO_MIRROR = np.array([0, 2, 1, 4, 3, 6, 5, 8, 7, 10, 9, 12, 11, 14, 13, 16, 15])
-
 
 def _twin(name: str) -> str:
     if name.startswith('left_'):
@@ -40,6 +39,8 @@ def _twin(name: str) -> str:
     return name
 
 
+#: COCO-17 index of each keypoint's mirror twin (the nose its own, left and right swapped).
+COCO_MIRROR = np.array([COCO17.index(_twin(k)) for k in COCO17])
 #: Index in :data:`.motion.HINGED_BODIES` of each body's twin.
 BODY_MIRROR = np.array([HINGED_BODIES.index(_twin(b)) for b in HINGED_BODIES])
 _CAMERA = np.array([-1.0, 1.0, 1.0])      # the camera's reflection: its x axis (image right) turns
@@ -120,7 +121,6 @@ def mirror_blend(x: np.ndarray, x_twin: np.ndarray, sigma: np.ndarray, sigma_twi
     way and the other is neither), the answer with the smaller standard deviation of its pelvis
     orientation gets it all; a linear ramp in between. The choice is the same whichever of the two
     images is given first, so the blend stays mirror-symmetric."""
-    from physguide_physics.rotations import sixd_to_matrix
     a, b = sixd_to_matrix(x[:, ROOT_ROT]), sixd_to_matrix(x_twin[:, ROOT_ROT])
     cos = (np.einsum('nij,nij->n', a, b) - 1.0) / 2.0            # trace(A^T B) = 1 + 2 cos(angle)
     angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))

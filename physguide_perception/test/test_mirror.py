@@ -57,9 +57,8 @@ def test_the_mirror_images_observations_are_the_reflected_bodys(walk):
     twin = sites[:, COCO_MIRROR] * REFLECT
 
     def pixels(p):                           # camera-frame points -> (F, 17, 3) pixels with confidence
-        u = cam.fx * p[..., 0] / p[..., 2] + cam.cx
-        v = cam.fy * p[..., 1] / p[..., 2] + cam.cy
-        return np.stack([u, v, np.full(u.shape, 0.9)], -1)
+        uv, _ = cam.project(cam.to_world(p))
+        return np.concatenate([uv, np.full(uv.shape[:-1] + (1,), 0.9)], -1)
 
     feats, norm = observation_features(pixels(sites), cam, 1.0)
     feats_twin, norm_twin = observation_features(pixels(twin), cam, 1.0)
