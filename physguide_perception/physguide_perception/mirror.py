@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from physguide_physics.rotations import sixd_to_matrix
+from physguide_physics.skeleton import twin_name
 
 from .features import FEATURE_DIM
 from .guidance import GRADIENT, PRIOR
@@ -31,18 +32,10 @@ from .motion import HINGED_BODIES, LOCAL_ROT, MOTION_DIM, ROOT_ROT
 AGREE_DEG = 30.0
 APART_DEG = 60.0
 
-def _twin(name: str) -> str:
-    if name.startswith('left_'):
-        return 'right_' + name[5:]
-    if name.startswith('right_'):
-        return 'left_' + name[6:]
-    return name
-
-
 #: COCO-17 index of each keypoint's mirror twin (the nose its own, left and right swapped).
-COCO_MIRROR = np.array([COCO17.index(_twin(k)) for k in COCO17])
+COCO_MIRROR = np.array([COCO17.index(twin_name(k)) for k in COCO17])
 #: Index in :data:`.motion.HINGED_BODIES` of each body's twin.
-BODY_MIRROR = np.array([HINGED_BODIES.index(_twin(b)) for b in HINGED_BODIES])
+BODY_MIRROR = np.array([HINGED_BODIES.index(twin_name(b)) for b in HINGED_BODIES])
 _CAMERA = np.array([-1.0, 1.0, 1.0])      # the camera's reflection: its x axis (image right) turns
 _BODY = np.array([1.0, -1.0, 1.0])        # the humanoid's: its y axis (its left)
 

@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from physguide_physics.humanoid import BodyDims, build_humanoid
+from physguide_physics.humanoid import BodyDims, build_humanoid, mirror_qpos
 from physguide_physics.skeleton import FEET
 from physguide_physics.synth import DetectorErrorModel, Landmark3DErrorModel, UserCameraSampler, observe, observe_3d
 from physguide_physics.tracker import Tracker, TrackerConfig
@@ -104,6 +104,7 @@ class EncoderTrainConfig:
     landmark_rate: float = 0.5       #: share of windows that come with the detector's 3D keypoints
     init: str = ''                   #: start from this encoder checkpoint (its normalization too;
                                      #: an input without 3D keypoints is widened, see widen_encoder_input)
+    mirror: bool = True              #: train on every clip and its mirror twin (WindowData's mirror)
 
 
 @dataclass(frozen=True)
@@ -140,6 +141,7 @@ class DenoiserTrainConfig:
     landmark_rate: float = 0.5       #: share of windows whose encoder input has the detector's 3D keypoints
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     scheduler: SchedulerConfig = field(default_factory=SchedulerConfig)
+    mirror: bool = True              #: as EncoderTrainConfig's
 
 
 def _jsonable(obj):
@@ -159,7 +161,10 @@ class WindowData:
     """Windows of built clips and their synthetic observations."""
 
     def __init__(self, data_dir: str | Path, splits=('train',), window: int = 16, stride: int = 8,
-                 max_clips: int = 0):
+                 max_clips: int = 0, mirror: bool = False):
+        """With ``mirror`` every clip also comes as its mirror twin (``<clip>:mirror``: the motion
+        reflected left to right on the same body, :func:`physguide_physics.humanoid.mirror_qpos`,
+        its contact labels traded), twice the windows."""
         import mujoco
         from physguide_physics.dataset import load_clip
         root = Path(data_dir)
@@ -181,11 +186,16 @@ class WindowData:
             joints, coco = Kinematics(model)(clip['qpos'].astype(np.float64))
             height = float(index['bodies'][clip['body']]['height_m'])
             tree = body_tree(model)
-            self.clips.append({'id': e['clip'], 'qpos': clip['qpos'].astype(np.float64), 'joints': joints,
-                               'coco': coco, 'contacts': clip['contacts'], 'height': height,
-                               'body': str(root / 'bodies' / f'{clip["body"]}.json'),
-                               'offsets': np.concatenate([tree['offsets'], tree['joint_offset'],
-                                                          tree['coco_offset']])})
+            entry = {'id': e['clip'], 'qpos': clip['qpos'].astype(np.float64), 'joints': joints,
+                     'coco': coco, 'contacts': clip['contacts'], 'height': height,
+                     'body': str(root / 'bodies' / f'{clip["body"]}.json'),
+                     'offsets': np.concatenate([tree['offsets'], tree['joint_offset'], tree['coco_offset']])}
+            self.clips.append(entry)
+            if mirror:
+                twin = mirror_qpos(model, entry['qpos'])
+                joints, coco = Kinematics(model)(twin)
+                self.clips.append({**entry, 'id': f'{e["clip"]}:mirror', 'qpos': twin, 'joints': joints,
+                                   'coco': coco, 'contacts': np.ascontiguousarray(entry['contacts'][:, ::-1])})
         self.windows = [(i, s) for i, c in enumerate(self.clips)
                         for s in range(0, len(c['qpos']) - window + 1, stride)]
 
@@ -389,7 +399,7 @@ def train_encoder(data_dir: str | Path, out_dir: str | Path, cfg: EncoderTrainCo
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     t0 = time.time()
-    train = WindowData(data_dir, ('train',), cfg.window, cfg.window_stride, cfg.max_clips)
+    train = WindowData(data_dir, ('train',), cfg.window, cfg.window_stride, cfg.max_clips, cfg.mirror)
     try:
         val = WindowData(data_dir, ('val',), cfg.window, cfg.window * 2, cfg.max_clips)
         val_windows = _spread(val.windows, cfg.val_windows)
@@ -652,7 +662,7 @@ def train_denoiser(data_dir: str | Path, out_dir: str | Path, cfg: DenoiserTrain
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed + 1)
     t0 = time.time()
-    data = WindowData(data_dir, ('train',), cfg.window, cfg.window_stride, cfg.max_clips)
+    data = WindowData(data_dir, ('train',), cfg.window, cfg.window_stride, cfg.max_clips, cfg.mirror)
     try:            # validation: whole validation subjects, as for the encoder
         val_data = WindowData(data_dir, ('val',), cfg.window, cfg.window * 2, cfg.max_clips)
         val_windows = _spread(val_data.windows, cfg.val_windows)

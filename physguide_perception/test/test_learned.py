@@ -57,6 +57,29 @@ def test_smoke_training_lowers_the_losses_and_exports_with_parity(data, tmp_path
     assert max(diff.values()) <= 1e-4, diff
 
 
+@needs_data
+def test_mirrored_training_windows_are_the_reflected_clips(data):
+    """WindowData with mirror: each training clip and its twin, whose COCO sites and joints are the
+    clip's reflected about the world's xz plane (left and right traded) and whose contact labels
+    are traded; a window drawn from the twin is one more window of the same body."""
+    from physguide_perception.keypoints import COCO17
+    from physguide_perception.training import WindowData
+    from physguide_physics.skeleton import JOINTS, twin_name
+    plain = WindowData(data, ('train',), 16, 16)
+    both = WindowData(data, ('train',), 16, 16, mirror=True)
+    assert len(both.clips) == 2 * len(plain.clips) and len(both.windows) == 2 * len(plain.windows)
+    reflect = np.array([1.0, -1.0, 1.0])
+    coco_twin = [COCO17.index(twin_name(k)) for k in COCO17]
+    joint_twin = [JOINTS.index(twin_name(j)) for j in JOINTS]
+    for clip, twin in zip(both.clips[0::2], both.clips[1::2]):
+        assert twin['id'] == clip['id'] + ':mirror' and twin['body'] == clip['body']
+        np.testing.assert_allclose(twin['coco'], clip['coco'][:, coco_twin] * reflect, atol=1e-6)
+        np.testing.assert_allclose(twin['joints'], clip['joints'][:, joint_twin] * reflect, atol=1e-6)
+        np.testing.assert_array_equal(twin['contacts'], clip['contacts'][:, ::-1])
+    # the feet's labels differ somewhere, so that the trade is tested
+    assert any(not np.array_equal(c['contacts'][:, 0], c['contacts'][:, 1]) for c in plain.clips)
+
+
 def test_shipped_models_import_back_to_torch_and_export_the_same(tmp_path):
     pytest.importorskip('torch')
     from physguide_perception.export import export, import_models

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .skeleton import JOINTS, PARENTS, SkeletonError
+from .skeleton import JOINTS, PARENTS, SkeletonError, twin_name
 
 
 # --- hinges: (axis name, axis for the LEFT side, range min, range max in degrees) ---------------
@@ -208,6 +208,51 @@ def _mirror_vec(v) -> np.ndarray:
 def _mirror_axis(a) -> np.ndarray:
     a = np.asarray(a, dtype=np.float64)
     return np.array([-a[0], a[1], -a[2]])
+
+
+def qpos_mirror(model) -> tuple[np.ndarray, np.ndarray]:
+    """(index, sign) of the reflection of a humanoid's qpos about the world's xz plane (y -> -y):
+    ``q_twin = sign * q[index]`` is the mirror twin of the pose ``q``, left and right traded, on the
+    same body (built mirror-symmetric). The root's position has its y negated, its quaternion
+    (w, x, y, z) becomes (w, -x, y, -z) (a rotation R becomes M R M with M = diag(1, -1, 1), the
+    world's and the pelvis's reflection); a hinge takes its twin's angle, with the sign that the
+    two axes ask: a rotation about axis a by t reflects to one about M a by -t, so a twin whose
+    axis is -M a (the right side's, :func:`_mirror_axis`) keeps the angle and one whose axis is
+    M a (a y-less axis of the spine, neck or head, its own twin) negates it. ``model``: a
+    ``mujoco.MjModel`` of :func:`build_humanoid` (a free root joint, hinges named
+    ``<joint>_<axis>``); HumanoidError where a hinge has no twin or the axes do not mirror."""
+    index, sign = np.arange(model.nq), np.ones(model.nq)
+    names = [model.joint(j).name for j in range(model.njnt)]
+    reflect = np.array([1.0, -1.0, 1.0])
+    for j, name in enumerate(names):
+        adr = int(model.jnt_qposadr[j])
+        if j == 0:
+            if int(model.jnt_type[j]) != 0:
+                raise HumanoidError(f'joint 0 ({name}) is not the free root joint')
+            sign[adr:adr + 7] = (1.0, -1.0, 1.0, 1.0, -1.0, 1.0, -1.0)
+            continue
+        twin = twin_name(name)
+        if twin not in names:
+            raise HumanoidError(f'hinge {name} has no mirror twin {twin}')
+        t = names.index(twin)
+        index[adr] = int(model.jnt_qposadr[t])
+        axis, twin_axis = reflect * model.jnt_axis[j], model.jnt_axis[t]
+        if np.allclose(twin_axis, -axis, atol=1e-9):
+            sign[adr] = 1.0
+        elif np.allclose(twin_axis, axis, atol=1e-9):
+            sign[adr] = -1.0
+        else:
+            raise HumanoidError(f'the axes of {name} and {twin} do not mirror each other')
+    return index, sign
+
+
+def mirror_qpos(model, qpos: np.ndarray) -> np.ndarray:
+    """(..., nq) qpos of a humanoid -> its mirror twin's (:func:`qpos_mirror`); its own inverse."""
+    index, sign = qpos_mirror(model)
+    qpos = np.asarray(qpos, dtype=np.float64)
+    if qpos.shape[-1] != model.nq:
+        raise HumanoidError(f'qpos must have {model.nq} values, got {qpos.shape}')
+    return qpos[..., index] * sign
 
 
 def hinges_of(joint: str) -> tuple:

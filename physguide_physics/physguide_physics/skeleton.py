@@ -25,6 +25,16 @@ NUM_JOINTS = len(JOINTS)
 FEET = tuple(JOINTS.index(j) for j in ('left_ankle', 'right_ankle', 'left_foot', 'right_foot'))
 
 
+def twin_name(name: str) -> str:
+    """The name of a joint's, body's or keypoint's mirror twin: ``left_`` and ``right_`` traded,
+    a name of neither side its own twin."""
+    if name.startswith('left_'):
+        return 'right_' + name[5:]
+    if name.startswith('right_'):
+        return 'left_' + name[6:]
+    return name
+
+
 class SkeletonError(ValueError):
     """A joint name or array that does not fit the canonical skeleton."""
 

@@ -5,8 +5,9 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from physguide_physics.humanoid import BodyDims, HumanoidError, build_humanoid, foot_descent, hinge_names
-from physguide_physics.skeleton import JOINTS
+from physguide_physics.humanoid import (COCO17_SITES, BodyDims, HumanoidError, build_humanoid, coco17_site_ids,
+                                       foot_descent, hinge_names, mirror_qpos)
+from physguide_physics.skeleton import JOINTS, twin_name
 
 mujoco = pytest.importorskip('mujoco')
 
@@ -56,6 +57,48 @@ def test_left_and_right_mirror():
         a = model.jnt_axis[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)]
         b = model.jnt_axis[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name.replace('left_', 'right_'))]
         np.testing.assert_allclose(b, [-a[0], a[1], -a[2]])
+
+
+def test_the_mirror_twin_of_a_pose_is_its_reflection():
+    """Random poses inside the joint ranges of a fitted (not template) body, reflected with
+    mirror_qpos: every body and every COCO-17 site of the twin lies where its own twin's lies,
+    reflected about the world's xz plane, to a micrometre; the twin stays inside the ranges and
+    reflecting twice is the identity."""
+    dims = BodyDims.standard(1.62)
+    rng = np.random.default_rng(3)
+    rest = dims.rest_positions()
+    fitted = BodyDims.fit((rest + rng.normal(0, 0.01, rest.shape))[None].repeat(4, axis=0), 1.62)
+    model = build_humanoid(fitted).model()
+    data = mujoco.MjData(model)
+    lo, hi = model.jnt_range[1:, 0], model.jnt_range[1:, 1]
+    q = np.zeros((20, model.nq))
+    q[:, :3] = rng.uniform(-2.0, 2.0, (20, 3))
+    quat = rng.normal(size=(20, 4))
+    q[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    q[:, 7:] = rng.uniform(lo, hi, (20, len(lo)))
+    twin = mirror_qpos(model, q)
+    np.testing.assert_allclose(mirror_qpos(model, twin), q, atol=1e-15)
+    assert np.all(twin[:, 7:] >= lo - 1e-12) and np.all(twin[:, 7:] <= hi + 1e-12)
+    bodies = [model.body(b).name for b in range(1, model.nbody)]
+    body_twin = [bodies.index(twin_name(b)) for b in bodies]
+    sites = coco17_site_ids(model)
+    site_twin = [COCO17_SITES.index(twin_name(k)) for k in COCO17_SITES]
+    reflect = np.array([1.0, -1.0, 1.0])
+
+    def positions(qpos):
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        return data.xpos[1:].copy(), data.site_xpos[sites].copy()
+
+    worst = 0.0
+    for a, b in zip(q, twin):
+        xa, sa = positions(a)
+        xb, sb = positions(b)
+        worst = max(worst, np.abs(xb - xa[body_twin] * reflect).max(), np.abs(sb - sa[site_twin] * reflect).max())
+        assert np.abs(xb - xa).max() > 0.05                         # the twin is another pose
+    assert worst < 1e-6, f'{worst * 1e3:.2e} mm'
+    with pytest.raises(HumanoidError):
+        mirror_qpos(model, q[:, :-1])
 
 
 def test_fit_recovers_bone_lengths_and_rejects_bad_input():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -44,7 +45,7 @@ def cmd_train_encoder(args) -> int:
                              window_stride=args.window_stride, windows_per_epoch=args.windows_per_epoch,
                              val_windows=args.val_windows, camera=camera_sampler(args.cameras),
                              landmark_rate=args.landmark_rate, init=args.init or '', lr=args.lr,
-                             w_foot_height=args.w_foot_height, w_foot_vel=args.w_foot_vel)
+                             w_foot_height=args.w_foot_height, w_foot_vel=args.w_foot_vel, mirror=args.mirror)
     try:
         s = train_encoder(args.data, args.out, cfg, progress=not args.no_progress)
     except TrainingError as err:
@@ -69,7 +70,7 @@ def cmd_train_denoiser(args) -> int:
     cfg = DenoiserTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips,
                               cache_windows=args.cache_windows, workers=args.workers, val_windows=args.val_windows,
                               camera=camera_sampler(args.cameras), landmark_rate=args.landmark_rate,
-                              w_foot_height=args.w_foot_height, w_foot_vel=args.w_foot_vel)
+                              w_foot_height=args.w_foot_height, w_foot_vel=args.w_foot_vel, mirror=args.mirror)
     try:
         s = train_denoiser(args.data, args.out, cfg, progress=not args.no_progress)
     except TrainingError as err:
@@ -157,6 +158,10 @@ def add_arguments(sub) -> None:
         t.add_argument('--w-foot-vel', type=float, default=0.0,
                        help='weight of the stance feet\'s velocity against the truth\'s there (1 / (m/frame)^2; '
                        'default 0: off)')
+        t.add_argument('--mirror', action=argparse.BooleanOptionalAction, default=True,
+                       help='train on every clip and on its mirror twin (the motion reflected left to right on the '
+                       'same body, its contact labels traded: twice the windows; default on, --no-mirror: the clips '
+                       'alone)')
         t.add_argument('--val-windows', type=int, default=n_val,
                        help=f'validation windows, spread over the validation subjects (default {n_val}; 0: all)')
     te.add_argument('--windows-per-epoch', type=int, default=2048,
