@@ -104,7 +104,8 @@ class EncoderTrainConfig:
     landmark_rate: float = 0.5       #: share of windows that come with the detector's 3D keypoints
     init: str = ''                   #: start from this encoder checkpoint (its normalization too;
                                      #: an input without 3D keypoints is widened, see widen_encoder_input)
-    mirror: bool = True              #: train on every clip and its mirror twin (WindowData's mirror)
+    mirror: bool = False             #: also train on every clip's mirror twin (WindowData's mirror;
+                                     #: tried on validation, not kept: README, Evaluation)
 
 
 @dataclass(frozen=True)
@@ -141,7 +142,7 @@ class DenoiserTrainConfig:
     landmark_rate: float = 0.5       #: share of windows whose encoder input has the detector's 3D keypoints
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     scheduler: SchedulerConfig = field(default_factory=SchedulerConfig)
-    mirror: bool = True              #: as EncoderTrainConfig's
+    mirror: bool = False             #: as EncoderTrainConfig's
 
 
 def _jsonable(obj):

@@ -158,10 +158,10 @@ def add_arguments(sub) -> None:
         t.add_argument('--w-foot-vel', type=float, default=0.0,
                        help='weight of the stance feet\'s velocity against the truth\'s there (1 / (m/frame)^2; '
                        'default 0: off)')
-        t.add_argument('--mirror', action=argparse.BooleanOptionalAction, default=True,
-                       help='train on every clip and on its mirror twin (the motion reflected left to right on the '
-                       'same body, its contact labels traded: twice the windows; default on, --no-mirror: the clips '
-                       'alone)')
+        t.add_argument('--mirror', action=argparse.BooleanOptionalAction, default=False,
+                       help='also train on every clip\'s mirror twin (the motion reflected left to right on the '
+                       'same body, its contact labels traded: twice the windows; default off: tried on validation, '
+                       'no gain with the estimator\'s mirror averaging)')
         t.add_argument('--val-windows', type=int, default=n_val,
                        help=f'validation windows, spread over the validation subjects (default {n_val}; 0: all)')
     te.add_argument('--windows-per-epoch', type=int, default=2048,
