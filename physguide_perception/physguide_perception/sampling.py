@@ -163,13 +163,17 @@ def _encode(models: MotionModels, window: WindowInput, mirror: bool) -> tuple[np
     return w * mu + (1 - w) * models.normalize(mu_back), w * sigma + (1 - w) * sigma_back / models.std
 
 
-def _denoise(models: MotionModels, x_in: np.ndarray, t: int, cond: np.ndarray, mirror: bool) -> np.ndarray:
-    """The denoiser's x_0 (normalized); with ``mirror`` averaged with its answer on the mirror image."""
+def _denoise(models: MotionModels, x_in: np.ndarray, t: int, cond: np.ndarray, mirror: bool,
+             cond_mirror: np.ndarray | None = None) -> np.ndarray:
+    """The denoiser's x_0 (normalized); with ``mirror`` averaged with its answer on the mirror image
+    (``cond_mirror``: the mirror image's condition where the caller has it already)."""
     x0 = models.denoise(x_in, t, cond)
     if not mirror:
         return x0
+    if cond_mirror is None:
+        cond_mirror = mirror_condition(cond, models.normalize, models.denormalize)
     flip = lambda xn: models.normalize(mirror_motion(models.denormalize(xn)))  # noqa: E731
-    x0_m = models.denoise(flip(x_in), t, mirror_condition(cond, models.normalize, models.denormalize))
+    x0_m = models.denoise(flip(x_in), t, cond_mirror)
     return 0.5 * (x0 + flip(x0_m))
 
 
@@ -194,6 +198,8 @@ def guided_sample(models: MotionModels, window: WindowInput, camera: Camera, cod
         # x_t of Eq. 10 with the encoder's mean as the clean motion: the chain refines the estimate
         x = sched.add_noise(mu, x, int(ts[0]))
     plain = condition(window.features, mu)
+    # the unguided steps' condition is the same in each: its mirror image once per window
+    plain_mirror = mirror_condition(plain, models.normalize, models.denormalize) if cfg.mirror == 'all' else None
     for i, t in enumerate(ts):
         if i >= len(ts) - cfg.guided:
             xd = models.denormalize(x)
@@ -205,10 +211,10 @@ def guided_sample(models: MotionModels, window: WindowInput, camera: Camera, cod
                 grad = reprojection_gradient(camera.to_camera(coco), window.keypoints)
             else:
                 grad = np.zeros((len(x), GRAD_DIM))
-            cond = condition(window.features, mu, grad, out.success)
+            cond, cond_mirror = condition(window.features, mu, grad, out.success), None
         else:
-            x_in, cond = x, plain
-        x0 = _denoise(models, x_in, int(t), cond, cfg.mirror == 'all')
+            x_in, cond, cond_mirror = x, plain, plain_mirror
+        x0 = _denoise(models, x_in, int(t), cond, cfg.mirror == 'all', cond_mirror)
         noise = mu + sigma * rng.standard_normal(mu.shape) if models.scheduler_config.eta > 0 else None
         x = sched.step(x0, int(t), x_in, noise).prev_sample
     return models.denormalize(x)

@@ -184,7 +184,8 @@ class WindowData:
         for e in entries:
             clip = load_clip(root / 'clips' / f'{e["clip"]}.npz')
             model = mujoco.MjModel.from_xml_path(str(root / 'bodies' / f'{clip["body"]}.xml'))
-            joints, coco = Kinematics(model)(clip['qpos'].astype(np.float64))
+            kinematics = Kinematics(model)
+            joints, coco = kinematics(clip['qpos'].astype(np.float64))
             height = float(index['bodies'][clip['body']]['height_m'])
             tree = body_tree(model)
             entry = {'id': e['clip'], 'qpos': clip['qpos'].astype(np.float64), 'joints': joints,
@@ -194,7 +195,7 @@ class WindowData:
             self.clips.append(entry)
             if mirror:
                 twin = mirror_qpos(model, entry['qpos'])
-                joints, coco = Kinematics(model)(twin)
+                joints, coco = kinematics(twin)
                 self.clips.append({**entry, 'id': f'{e["clip"]}:mirror', 'qpos': twin, 'joints': joints,
                                    'coco': coco, 'contacts': np.ascontiguousarray(entry['contacts'][:, ::-1])})
         self.windows = [(i, s) for i, c in enumerate(self.clips)
