@@ -73,3 +73,53 @@ def test_node_that_cannot_start_fails_the_run(tmp_path, mode):
     assert res.returncode == 1, res.stderr
     assert 'bag_player' in res.stderr and 'no such bag' in res.stderr
     assert 'Traceback' not in res.stderr
+
+
+def test_one_process_executor_runs_every_node_at_once():
+    """One-process mode: each node's callbacks may run while every other node is inside one, so a
+    node that works in its callbacks cannot hold up a light node's input (more nodes than CPUs
+    here: with one thread per CPU the barrier below is never reached)."""
+    import os
+    import threading
+    import time
+
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
+
+    from physguide_bringup.runner import executor_threads
+    n = (os.cpu_count() or 1) + 2
+    barrier = threading.Barrier(n, timeout=20.0)
+    passed = []
+
+    def work(name):
+        def cb():
+            try:
+                barrier.wait()
+                passed.append(name)
+            except threading.BrokenBarrierError:
+                pass
+        return cb
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        nodes = [rclpy.create_node(f'physguide_test_busy_{k}', context=context) for k in range(n)]
+        timers = [node.create_timer(0.01, work(node.get_name())) for node in nodes]
+        executor = MultiThreadedExecutor(num_threads=executor_threads(n), context=context)
+        for node in nodes:
+            executor.add_node(node)
+        spinner = threading.Thread(target=executor.spin, daemon=True)
+        spinner.start()
+        deadline = time.monotonic() + 30.0
+        while len(set(passed)) < n and not barrier.broken and time.monotonic() < deadline:
+            time.sleep(0.05)
+        for timer in timers:
+            timer.cancel()
+        barrier.abort()
+        executor.shutdown(timeout_sec=5.0)
+        spinner.join(timeout=5.0)
+        for node in nodes:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert len(set(passed)) == n, f'{len(set(passed))} of {n} nodes ran a callback while the others were in one'

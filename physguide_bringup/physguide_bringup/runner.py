@@ -8,6 +8,7 @@ stop (SIGINT, SIGTERM, or every node in ``stop_when_finished`` finished),
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -63,8 +64,19 @@ def _remap_args(graph: GraphConfig, name: str) -> list[str]:
     return args
 
 
+def executor_threads(nodes: int) -> int:
+    """Executor threads for ``nodes`` nodes in one process: one per node and two more (a service
+    call's answer, a node with a second callback group), at least one per CPU. Each node's
+    callbacks run one at a time; with fewer threads than nodes, a node that works in its callbacks
+    (the tracker's per-chunk physics, the retargeter's QP) holds the threads and a light node's
+    input queue fills behind it: keypoints_check ran up to 4 s behind its 30 Hz input with rclpy's
+    default of one thread per CPU on two CPUs, and past its 100-frame queue it loses frames."""
+    return max(os.cpu_count() or 1, nodes + 2)
+
+
 def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
-    """All nodes in this process on one multi-threaded executor."""
+    """All nodes in this process on one multi-threaded executor (``threads``: default
+    :func:`executor_threads`)."""
     import rclpy
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.parameter import Parameter
@@ -85,7 +97,7 @@ def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
                     _log(f'node {entry.name!r} ({entry.executable}) failed to start: {err}')
                     return EXIT_BAD_CONFIG if isinstance(err, ParameterError) else EXIT_NODE_FAILED
                 _log(f'started {entry.name} ({entry.executable})')
-            executor = MultiThreadedExecutor(num_threads=threads)
+            executor = MultiThreadedExecutor(num_threads=threads or executor_threads(len(nodes)))
             for node in nodes:
                 executor.add_node(node)
             watched = [n for n in nodes if n.get_name() in graph.stop_when_finished]

@@ -38,7 +38,8 @@ def add_arguments(sub) -> None:
     r.add_argument('--processes', action='store_true',
                    help='run each node in its own OS process (default: one process, multi-threaded executor)')
     r.add_argument('--threads', type=int, default=None,
-                   help='executor threads in one-process mode (default: rclpy chooses)')
+                   help='executor threads in one-process mode (default: one per node and two more, at least one '
+                        'per CPU, so that no node waits for another\'s callbacks)')
     r.add_argument('--param', '-p', action='append', default=[], type=parse_override,
                    metavar='NODE.PARAM=VALUE', help='override a node parameter (YAML value), repeatable')
     r.add_argument('--list', action='store_true', help='list the node executables a graph may use')
