@@ -72,8 +72,8 @@ def test_the_swing_foot_parameter_reaches_the_tracker():
 
 
 def test_the_frame_grounding_parameter_reaches_the_estimator():
-    assert _with_parameter('motion_estimator', 'ground_band', 0.1, lambda n: n.cfg.ground_band) == 0.1
-    assert _declared('motion_estimator')['ground_band'] == 0.0     # off by default
+    assert _with_parameter('motion_estimator', 'ground_band', 0.0, lambda n: n.cfg.ground_band) == 0.0
+    assert _declared('motion_estimator')['ground_band'] == 0.1     # on by default
 
 
 def test_the_mirror_parameter_reaches_the_estimator():

@@ -51,7 +51,7 @@ motion_estimator:
     ground_reference: true  # move each window onto the floor before tracking (its lowest points)
     ground_quantile: 0.2    # the window's floor level: this quantile of its frames' lowest points
     level_feet: 1.0         # turn each window's standing feet toward a level sole (0: off)
-    ground_band: 0.0        # then put each frame within this height (m) of the floor onto it (0: off)
+    ground_band: 0.1        # then put each frame within this height (m) of the floor onto it (0: off)
     camera_height: 1.5      # camera pose in the world (z up, floor at z = 0) ...
     camera_pitch_deg: 0.0   # ... down positive
     camera_roll_deg: 0.0

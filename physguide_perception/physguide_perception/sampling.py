@@ -245,9 +245,9 @@ class EstimatorConfig:
     ground_quantile: float = 0.2  #: the window's floor level: this quantile of its frames' lowest points
     level_feet: float = 1.0   #: turn each final window's standing feet this share of the way toward a level
                               #: sole before tracking (:class:`.grounding.StanceFeet`; 0: off)
-    ground_band: float = 0.0  #: then put each final frame whose lowest point is within this height (m) of the
+    ground_band: float = 0.1  #: then put each final frame whose lowest point is within this height (m) of the
                               #: floor onto it, the frames above it moved as their neighbours
-                              #: (:func:`.grounding.ground_frames`; 0: off)
+                              #: (:func:`.grounding.ground_frames`; 0: off; 0.1 chosen on validation)
     root_fit: bool = False    #: move each final pose across the floor to where it projects best onto its
                               #: detections (:func:`.fusion.fit_root_to_keypoints`), before smoothing
 

@@ -150,7 +150,7 @@ def add_arguments(sub) -> None:
                          'before tracking (0..1; 0: off; the node\'s level_feet)')
     ev.add_argument('--ground-band', type=float,
                     help='then put each final frame whose lowest point is within this height (m) of the floor '
-                         'onto it, frames above it moved as their neighbours (0: off; the node\'s ground_band)')
+                         'onto it, frames above it moved as their neighbours (0: off; default 0.1; the node\'s ground_band)')
     ev.add_argument('--mirror', choices=('all', 'encoder', 'none'),
                     help='also run the networks on each window\'s mirror image and average the two answers: '
                          'all (the encoder\'s Gaussians and the denoiser\'s predictions; the default), encoder or none '
