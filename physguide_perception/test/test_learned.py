@@ -136,9 +136,10 @@ def guided_vs_encoder(data):
 
     from physguide_perception.evaluate import Row, evaluate
     from physguide_perception.sampling import EstimatorConfig, SamplerConfig
-    # guidance against the encoder sample, both without the estimator's smoothing (the paper's
-    # comparison; the smoothing is a later stage with tests of its own)
-    raw = EstimatorConfig(smooth=0.0, smooth_root=0.0)
+    # guidance against the encoder sample, both without the estimator's smoothing and without
+    # putting each frame on the floor (the paper's comparison; both are later stages with tests of
+    # their own, and the second would put the encoder's frames onto the floor too)
+    raw = EstimatorConfig(smooth=0.0, smooth_root=0.0, ground_band=0.0)
     rows = [Row('encoder', replace(raw, physics=False, sampler=SamplerConfig(0, 0))),
             Row('guided', replace(raw, physics=True, sampler=SamplerConfig(5, 1)))]
     report = evaluate(data, 'test', rows, seed=0, workers=1, progress=False)

@@ -95,7 +95,7 @@ def test_mirror_averaging_answers_the_mirror_image_with_the_mirrored_answer(walk
     twin_kps[..., 0] = 2 * cam.cx - twin_kps[..., 0]
 
     def estimate(points, mode):
-        cfg = EstimatorConfig(physics=False, ground=False, level_feet=0.0,
+        cfg = EstimatorConfig(physics=False, ground=False, level_feet=0.0, ground_band=0.0,
                               sampler=SamplerConfig(steps, 0, sample=False, mirror=mode))
         est = SlidingWindowEstimator(models, hum, cam, cfg, seed=0)
         est.reset()
