@@ -71,6 +71,11 @@ def test_the_swing_foot_parameter_reaches_the_tracker():
     assert _declared('physics_tracker')['foot_hz'] == 0.0          # off by default
 
 
+def test_the_ankle_strategy_parameter_reaches_the_tracker():
+    assert _with_parameter('physics_tracker', 'stance_foot', 0.0, lambda n: n.tracker.config.stance_foot) == 0.0
+    assert _declared('physics_tracker')['stance_foot'] == 1.0      # on by default
+
+
 def test_the_frame_grounding_parameter_reaches_the_estimator():
     assert _with_parameter('motion_estimator', 'ground_band', 0.0, lambda n: n.cfg.ground_band) == 0.0
     assert _declared('motion_estimator')['ground_band'] == 0.1     # on by default

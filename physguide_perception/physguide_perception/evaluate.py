@@ -104,7 +104,7 @@ def ablation_rows(best_s: int = 1, base: EstimatorConfig = EstimatorConfig()) ->
 
 def _clip_job(args):
     """Worker: every row on one clip; returns per-row metric inputs."""
-    clip_path, body_json, rows, seed, models_dir, cameras, fps = args
+    clip_path, body_json, rows, seed, models_dir, cameras, fps, tracker_config = args
     from physguide_physics.dataset import load_clip
     from physguide_physics.synth import DetectorErrorModel, Landmark3DErrorModel, camera_sampler, observe, observe_3d
     from physguide_physics.tracker import Tracker, TrackerConfig
@@ -146,7 +146,7 @@ def _clip_job(args):
     # the detector's 3D goes as far as its 2D: none in frames without a detection
     in_view = ~(np.isnan(obs.keypoints[..., 2]).all(axis=1) | obs.dropped)
     landmarks[~in_view] = np.nan
-    tracker = Tracker(hum, TrackerConfig())
+    tracker = Tracker(hum, tracker_config or TrackerConfig())
     out = {}
     for row in rows:
         if row.truth:
@@ -246,8 +246,11 @@ def clip_metrics(joints, gt, lowest, contact, success=None, have=None) -> dict:
 def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None = None, seed: int = 0,
              models_dir: str | Path | None = None, workers: int = 2, clips: list[str] | None = None,
              progress: bool = True, plots: str | Path | None = None, cameras: str = 'users',
-             fps: float = 30.0) -> dict:
-    """Run the rows on the clips of ``split`` ('all' for every clip); returns the report."""
+             fps: float = 30.0, tracker: 'TrackerConfig | None' = None) -> dict:
+    """Run the rows on the clips of ``split`` ('all' for every clip); returns the report.
+    ``tracker``: the tracker's settings in every row (default ``TrackerConfig()``, the node's)."""
+    from dataclasses import asdict
+    from physguide_physics.tracker import TrackerConfig
     from physguide_physics.dataset import activities, activity_group
     from multiprocessing import get_context
     from tqdm import tqdm
@@ -260,7 +263,8 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
         raise ValueError(f'no clips of split {split!r} in {root}')
     rows = rows or ablation_rows()
     jobs = [(str(root / 'clips' / f'{c["clip"]}.npz'), str(root / 'bodies' / f'{c["body"]}.json'), rows,
-             seed + i, str(models_dir) if models_dir else None, cameras, float(fps)) for i, c in enumerate(entries)]
+             seed + i, str(models_dir) if models_dir else None, cameras, float(fps), tracker)
+            for i, c in enumerate(entries)]
     described = activities(index.get('mocap', ''))
     group_of = {c['clip']: activity_group(described.get(str(Path(c['path']).resolve()))) for c in entries}
     t0 = time.time()
@@ -299,7 +303,7 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
                             'ground_quantile': rows[0].config.ground_quantile,
                             'level_feet': rows[0].config.level_feet, 'ground_band': rows[0].config.ground_band,
                             'mirror': rows[0].config.sampler.mirror},
-              'tracker': 'TrackerConfig defaults (residual force <= 0.3 m g, torque <= 0.1 m g H)',
+              'tracker': asdict(tracker or TrackerConfig()),
               'seconds': round(time.time() - t0, 1)}
     if plots:
         draw_plots(results, rows, Path(plots))

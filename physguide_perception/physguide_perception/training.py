@@ -385,8 +385,10 @@ def _plot(log: list[dict], keys: list[str], path: Path, title: str) -> None:
 
 
 def _write_log(log: list[dict], path: Path) -> None:
+    """The epochs so far as CSV (rewritten after every epoch; the columns of every row seen)."""
+    fields = list(dict.fromkeys(k for row in log for k in row))
     with path.open('w', newline='') as fh:
-        w = csv.DictWriter(fh, fieldnames=list(log[0]))
+        w = csv.DictWriter(fh, fieldnames=fields)
         w.writeheader()
         w.writerows(log)
 
@@ -451,6 +453,7 @@ def train_encoder(data_dir: str | Path, out_dir: str | Path, cfg: EncoderTrainCo
         row.update({f'val_{k}': float(v) for k, v in vl.items()})
         row['seconds'] = round(time.time() - t0, 1)
         log.append(row)
+        _write_log(log, out / 'encoder_log.csv')        # as it goes: a long training can be followed
         bar.set_postfix(loss=f'{row["train_total"]:.3f}', val_mpjpe=f'{row["val_mpjpe_mm"]:.1f}mm')
         if row['val_total'] < best[0]:
             best = (row['val_total'], {k: v.clone() for k, v in model.state_dict().items()})
@@ -734,6 +737,7 @@ def train_denoiser(data_dir: str | Path, out_dir: str | Path, cfg: DenoiserTrain
         row.update({f'val_{key}': float(v) for key, v in vl.items()})
         row['seconds'] = round(time.time() - t0, 1)
         log.append(row)
+        _write_log(log, out / 'denoiser_log.csv')       # as it goes: a long training can be followed
         bar.set_postfix(loss=f'{row["train_total"]:.3f}', val=f'{row["val_total"]:.3f}')
         if row['val_total'] < best[0]:
             best = (row['val_total'], {key: v.clone() for key, v in model.state_dict().items()})

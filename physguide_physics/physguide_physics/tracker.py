@@ -11,6 +11,10 @@ MuJoCo steps per frame, 480 Hz by default, real gravity and floor contact):
   Jacobians; the servos' damping on the reference velocity is added back;
 * optionally (``foot_hz``) swing-foot placement: hinge torques J^T F of each leg whose foot
   is off the floor, F a PD toward the reference's ankle position;
+* optionally (``stance_foot``) the ankle strategy: each foot on the floor has its ankle servos'
+  targets turned by the rotation (pitch and roll) that takes the simulated foot to the
+  reference foot's orientation in the world, so the sole stands as the reference's does even
+  while the body leans away from the reference, and the ankle pushes the body back;
 * a residual root force and torque (residual force control): a PD on the root's position and
   orientation error plus whatever part of the root wrench the feet cannot carry, clipped to
   ``residual_force`` times body weight and ``residual_torque`` times body weight times height.
@@ -73,6 +77,10 @@ class TrackerConfig:
                                       #: leg's mass; 0: off. For clean references (motion capture) 6 lands
                                       #: the feet where they step; estimated references are better off
                                       #: without it (their feet are less sure than their posture)
+    stance_foot: float = 1.0          #: ankle strategy: share (0..2) of the world pitch and roll between the
+                                      #: simulated and the reference foot added to the ankle servos' targets of
+                                      #: each foot on the floor (0: off, the ankles track their angles only;
+                                      #: 1, the default: the sole turned all the way to the reference's)
     reseed_on_floor: bool = True      #: (re-)seed with the lowest point on the floor, not only out of it: a
                                       #: reference floating above the floor would drop the character and fail again
     reseed_blend: int = 15            #: after a re-seed the published output (TrackResult.output) glides from
@@ -194,6 +202,14 @@ class Tracker:
                                'bodies': set(self.foot_bodies[k::2]),       # its ankle and foot bodies
                                'mass': float(m.body_subtreemass[hip])})
         self._jac_site = np.zeros((3, self.nv))
+        # ankle strategy: per side the ankle body, its pitch and roll hinges (joint ids, actuator indices)
+        act_of = {int(j): a for a, j in enumerate(m.actuator_trnid[:, 0])}
+        for k, side in enumerate(('left', 'right')):
+            joints = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f'{side}_ankle_{ax}') for ax in 'xy']
+            self._feet[k].update(body=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f'{side}_ankle'),
+                                 joints=joints, actuators=[act_of[j] for j in joints])
+        self._quat = np.zeros(4)
+        self._rotvec = np.zeros(3)
 
     def _tune_servos(self) -> np.ndarray:
         """Servo gains from the joint-space inertia at the rest pose (critically damped at
@@ -373,6 +389,26 @@ class Tracker:
             out += self._jac_site[:, 6:].T @ force
         return out
 
+    def _stance_feet(self, ref_data, out: np.ndarray) -> np.ndarray:
+        """Servo target offsets (nu,) of the ankle strategy: for each foot on the floor in the
+        simulation, ``stance_foot`` times the rotation from the simulated foot to the reference's
+        (world frame, ``ref_data`` at the reference pose), resolved on its ankle's pitch and roll
+        hinges (least squares on their world axes); written into ``out``."""
+        mj, d = self._mj, self.data
+        out[:] = 0.0
+        touching = set(self._floor_contacts()[1].tolist())
+        for foot in self._feet:
+            if not foot['bodies'] & touching:
+                continue
+            b = foot['body']
+            err = ref_data.xmat[b].reshape(3, 3) @ d.xmat[b].reshape(3, 3).T
+            mj.mju_mat2Quat(self._quat, err.ravel())
+            mj.mju_quat2Vel(self._rotvec, self._quat, 1.0)
+            axes = d.xaxis[foot['joints']].T                       # (3, 2) world hinge axes
+            delta = np.linalg.lstsq(axes, self._rotvec, rcond=None)[0]
+            out[foot['actuators']] = self.config.stance_foot * delta
+        return out
+
     # --- contacts ---------------------------------------------------------------------------------
     def contacts(self) -> list:
         """One ContactInfo per monitored body, from the current simulation state."""
@@ -479,6 +515,8 @@ class Tracker:
         prev_ref = prev if prev is not None else ref[0]
         res = np.zeros(6)
         feet = cfg.foot_hz > 0
+        level = cfg.stance_foot > 0
+        level_ctrl = np.zeros(m.nu)
         if feet:
             swing = np.zeros(self.nv - 6)
             ankles = [f['site'] for f in self._feet]
@@ -497,6 +535,8 @@ class Tracker:
             rd.qpos[:] = ref[k]
             mj.mj_kinematics(self.ref_model, rd)
             ref_sites = self._sites(rd)
+            if level:
+                self._stance_feet(rd, level_ctrl)
             if feet:
                 foot_ref = rd.site_xpos[ankles].copy()
                 foot_vel = (foot_ref - foot_prev) * cfg.fps
@@ -507,6 +547,9 @@ class Tracker:
             qr, vr = ref[k], ref_qvel[k]
             for s in range(1, cfg.substeps + 1):
                 np.add(c0, s * dc, out=d.ctrl)
+                if level:
+                    d.ctrl += level_ctrl
+                    np.clip(d.ctrl, self.ctrl_lo, self.ctrl_hi, out=d.ctrl)
                 d.qfrc_applied[:6] = self._residual(qr, vr, extra, res)
                 if feet:
                     # the reference foot moves linearly over the frame, like the servo targets

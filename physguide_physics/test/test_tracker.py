@@ -234,3 +234,52 @@ def test_swing_feet_land_where_the_reference_steps(mocap_dir):
     a, b = tr.simulate(rt.qpos[20:60], commit=0), tr.simulate(rt.qpos[20:60], commit=0)
     np.testing.assert_array_equal(a.qpos, b.qpos)
     assert a.success.all()
+
+
+def test_stance_feet_stand_as_the_reference_does(mocap_dir):
+    """The ankle strategy (``stance_foot``, off by default): on a walk the simulated stance soles
+    pitch as the reference's do and the stance ankles stand closer to the reference's height, as
+    often tracked; a foot off the floor gets no offset, and re-simulation stays exact."""
+    from dataclasses import replace
+    from physguide_physics.tracker import TrackerConfig
+    from physguide_physics.skeleton import JOINTS
+    canon = to_canonical(read_bvh(mocap_dir / 'cmu_iclone' / 'All_BVH' / 'subjects' / '007' / '007_03.bvh'))
+    pos = resample(canon.positions, canon.fps, 30.0)
+    hum = build_humanoid(BodyDims.fit(pos, canon.height_m))
+    rt = Retargeter(hum).retarget(pos, 30.0)
+    ankles = [JOINTS.index('left_ankle'), JOINTS.index('right_ankle')]
+    figures = {}
+    for share in (0.0, 1.0):
+        tr = Tracker(hum, replace(TrackerConfig(), stance_foot=share))
+        res = tr.simulate(rt.qpos, commit=len(rt.qpos))
+        stance = rt.contacts & res.success[:, None]
+        error = metrics.stance_ankle_error(res.joints[:, ankles, 2], rt.joints[:, ankles, 2], stance)
+        # the soles' pitch against the reference's in stance (degrees): the ankle bodies' forward axes
+        pitch = []
+        for q_sim, q_ref, feet in zip(res.qpos, rt.qpos, stance):
+            for side, on in zip(('left', 'right'), feet):
+                if on:
+                    b = tr._mj.mj_name2id(tr.model, tr._mj.mjtObj.mjOBJ_BODY, f'{side}_ankle')
+                    tilt = []
+                    for q in (q_sim, q_ref):
+                        tr.ref_data.qpos[:] = q
+                        tr._mj.mj_kinematics(tr.ref_model, tr.ref_data)
+                        tilt.append(np.degrees(np.arcsin(-tr.ref_data.xmat[b][6])))
+                    pitch.append(abs(tilt[0] - tilt[1]))
+        figures[share] = (error, float(np.median(pitch)), res.success.mean())
+    (off, pitch_off, ok_off), (on, pitch_on, ok_on) = figures.values()
+    print({k: tuple(round(float(x), 3) for x in v) for k, v in figures.items()})
+    assert on < 0.8 * off and pitch_on < 0.7 * pitch_off and ok_on >= ok_off - 0.01, figures
+    # a foot in the air gets no offset: the character held 0.5 m above the floor
+    tr = Tracker(hum, replace(TrackerConfig(), stance_foot=1.0))
+    tr.seed(rt.qpos[0])
+    tr.data.qpos[2] += 0.5
+    tr._mj.mj_forward(tr.model, tr.data)
+    tr.ref_data.qpos[:] = rt.qpos[0]
+    tr._mj.mj_kinematics(tr.ref_model, tr.ref_data)
+    assert np.all(tr._stance_feet(tr.ref_data, np.empty(tr.model.nu)) == 0.0)
+    # streaming: re-simulating the window from a commit gives the same frames again
+    tr = Tracker(hum, replace(TrackerConfig(), stance_foot=1.0))
+    tr.simulate(rt.qpos[:40], commit=20)
+    a, b = tr.simulate(rt.qpos[20:60], commit=0), tr.simulate(rt.qpos[20:60], commit=0)
+    np.testing.assert_array_equal(a.qpos, b.qpos)

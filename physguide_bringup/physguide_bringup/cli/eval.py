@@ -40,6 +40,12 @@ def cmd_eval(args) -> int:
         if args.landmark_orientation:
             base = replace(base, fusion=replace(base.fusion, orientation=args.landmark_orientation))
         base.validate()
+        from physguide_physics.tracker import TrackerConfig
+        tracker = TrackerConfig()
+        if args.stance_foot is not None:
+            if not 0.0 <= args.stance_foot <= 2.0:
+                raise ValueError(f'--stance-foot must be within 0..2, got {args.stance_foot}')
+            tracker = replace(tracker, stance_foot=args.stance_foot)
     except ValueError as err:
         return error('physguide eval', str(err))
     data = args.data
@@ -71,7 +77,7 @@ def cmd_eval(args) -> int:
     try:
         report = evaluate(data, split, rows, seed=args.seed, models_dir=args.models, workers=args.workers,
                           clips=args.clips, progress=not args.no_progress, plots=args.plots, cameras=args.cameras,
-                          fps=args.fps)
+                          fps=args.fps, tracker=tracker)
     except ValueError as err:
         return error('physguide eval', str(err))
     print(format_table(report))
@@ -151,6 +157,10 @@ def add_arguments(sub) -> None:
     ev.add_argument('--ground-band', type=float,
                     help='then put each final frame whose lowest point is within this height (m) of the floor '
                          'onto it, frames above it moved as their neighbours (0: off; default 0.1; the node\'s ground_band)')
+    ev.add_argument('--stance-foot', type=float,
+                    help='the tracker\'s ankle strategy in every row: share (0..2) of the world pitch and roll '
+                         'between the simulated and the reference foot added to the ankle servos\' targets of each '
+                         'foot on the floor (0: off; the physics_tracker\'s stance_foot)')
     ev.add_argument('--mirror', choices=('all', 'encoder', 'none'),
                     help='also run the networks on each window\'s mirror image and average the two answers: '
                          'all (the encoder\'s Gaussians and the denoiser\'s predictions; the default), encoder or none '

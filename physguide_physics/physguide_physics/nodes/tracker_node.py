@@ -71,6 +71,11 @@ class TrackerNode(CheckedParameters, Node):
                         'hinges, a PD of this bandwidth (Hz); 0: off. About 6 helps clean motion capture; estimated '
                         'motion is tracked better without it', floating_point_range=[
                             FloatingPointRange(from_value=0.0, to_value=30.0)], **ro))
+        d('stance_foot', defaults.stance_foot, ParameterDescriptor(
+            description='ankle strategy: share of the world pitch and roll between the simulated and the '
+                        'reference foot added to the ankle servos\' targets of each foot on the floor, so the sole '
+                        'stands as the reference\'s while the body leans (0: off)', floating_point_range=[
+                            FloatingPointRange(from_value=0.0, to_value=2.0)], **ro))
         d('frame_id', 'world', ParameterDescriptor(description='world frame of the outputs', **ro))
         d('publish_tf', True, ParameterDescriptor(description='publish world -> pelvis on /tf when tf2_ros '
                                                               'is installed'))
@@ -81,7 +86,8 @@ class TrackerNode(CheckedParameters, Node):
                             residual_force=float(gp('residual_force').value),
                             residual_torque=float(gp('residual_torque').value),
                             fail_error=float(gp('fail_error').value),
-                            reseed_blend=int(gp('reseed_blend').value), foot_hz=float(gp('foot_hz').value))
+                            reseed_blend=int(gp('reseed_blend').value), foot_hz=float(gp('foot_hz').value),
+                            stance_foot=float(gp('stance_foot').value))
         self.tracker = Tracker(self.humanoid, cfg)
         self.frame_id = gp('frame_id').value
         self._lock = threading.Lock()
