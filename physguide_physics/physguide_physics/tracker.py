@@ -548,8 +548,7 @@ class Tracker:
             for s in range(1, cfg.substeps + 1):
                 np.add(c0, s * dc, out=d.ctrl)
                 if level:
-                    d.ctrl += level_ctrl
-                    np.clip(d.ctrl, self.ctrl_lo, self.ctrl_hi, out=d.ctrl)
+                    d.ctrl += level_ctrl          # MuJoCo clamps the targets to their ranges
                 d.qfrc_applied[:6] = self._residual(qr, vr, extra, res)
                 if feet:
                     # the reference foot moves linearly over the frame, like the servo targets
