@@ -25,12 +25,12 @@ setup-train:
 demo: setup
 	$(PY) -m physguide_bringup.cli demo --out build/demo
 
-# The shipped models' recipe (about 46 min here: the encoder stages 16, the denoiser 30): the encoder on 2D alone (40 epochs), then 16
+# The shipped models' recipe (about 41 min here: the encoder stages 16, the denoiser 25): the encoder on 2D alone (40 epochs), then 16
 # epochs from it with the detector's 3D keypoints in half of the windows, then the denoiser.
 train: setup-train
 	$(PY) -m physguide_bringup.cli train encoder --landmark-rate 0 --out build/models_2d
 	$(PY) -m physguide_bringup.cli train encoder --init build/models_2d/encoder.pt --epochs 16 --lr 3e-4
-	$(PY) -m physguide_bringup.cli train denoiser --epochs 64 --cache-windows 4000
+	$(PY) -m physguide_bringup.cli train denoiser --epochs 96 --cache-windows 4000
 	$(PY) -m physguide_bringup.cli train export
 
 # pytest exits 5 when it collects no tests: that is a failure here.

@@ -76,8 +76,10 @@ def cmd_train_denoiser(args) -> int:
     except TrainingError as err:
         return error('physguide train denoiser', str(err))
     f = s['final']
-    print(f'denoiser: {s["cache_windows"]} rolled-out windows after epoch {s["rollout_epoch"]} '
-          f'({100 * s["cache_success_rate"]:.1f} % of frames tracked, {s["cache_seconds"]:.0f} s), {cfg.epochs} epochs, {s["seconds"]:.0f} s in all; loss '
+    after = ', '.join(str(e) for e in s['rollout_epochs']) or '-'
+    print(f'denoiser: {s["cache_windows"]} rolled-out windows after epochs {after} (the last '
+          f'{100 * s["cache_success_rate"]:.1f} % of frames tracked; {s["cache_seconds"]:.0f} s for all), {cfg.epochs} epochs, '
+          f'{s["seconds"]:.0f} s in all; loss '
           f'{s["first"]["train_total"]:.3f} -> {f["train_total"]:.3f}; validation joint error '
           f'{f["val_mpjpe_mm"]:.1f} mm. Wrote {args.out}/denoiser.pt, denoiser.json, denoiser_log.csv, '
           f'denoiser_loss.png')
