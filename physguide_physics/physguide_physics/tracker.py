@@ -11,7 +11,7 @@ MuJoCo steps per frame, 480 Hz by default, real gravity and floor contact):
   Jacobians; the servos' damping on the reference velocity is added back;
 * optionally (``foot_hz``) swing-foot placement: hinge torques J^T F of each leg whose foot
   is off the floor, F a PD toward the reference's ankle position;
-* optionally (``stance_foot``) the ankle strategy: each foot on the floor has its ankle servos'
+* the ankle strategy (``stance_foot``, on by default): each foot on the floor has its ankle servos'
   targets turned by the rotation (pitch and roll) that takes the simulated foot to the
   reference foot's orientation in the world, so the sole stands as the reference's does even
   while the body leans away from the reference, and the ankle pushes the body back;

@@ -237,7 +237,7 @@ def test_swing_feet_land_where_the_reference_steps(mocap_dir):
 
 
 def test_stance_feet_stand_as_the_reference_does(mocap_dir):
-    """The ankle strategy (``stance_foot``, off by default): on a walk the simulated stance soles
+    """The ankle strategy (``stance_foot``, on by default): on a walk the simulated stance soles
     pitch as the reference's do and the stance ankles stand closer to the reference's height, as
     often tracked; a foot off the floor gets no offset, and re-simulation stays exact."""
     from dataclasses import replace
@@ -256,10 +256,10 @@ def test_stance_feet_stand_as_the_reference_does(mocap_dir):
         error = metrics.stance_ankle_error(res.joints[:, ankles, 2], rt.joints[:, ankles, 2], stance)
         # the soles' pitch against the reference's in stance (degrees): the ankle bodies' forward axes
         pitch = []
+        bodies = [tr._mj.mj_name2id(tr.model, tr._mj.mjtObj.mjOBJ_BODY, f'{side}_ankle') for side in ('left', 'right')]
         for q_sim, q_ref, feet in zip(res.qpos, rt.qpos, stance):
-            for side, on in zip(('left', 'right'), feet):
+            for b, on in zip(bodies, feet):
                 if on:
-                    b = tr._mj.mj_name2id(tr.model, tr._mj.mjtObj.mjOBJ_BODY, f'{side}_ankle')
                     tilt = []
                     for q in (q_sim, q_ref):
                         tr.ref_data.qpos[:] = q
