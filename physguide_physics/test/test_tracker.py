@@ -203,17 +203,22 @@ def test_the_glide_after_a_reseed_stands_where_the_character_stands(standing):
     assert out_low.min() > -0.01
 
 
-def test_swing_feet_land_where_the_reference_steps(mocap_dir):
-    """Swing-foot placement (``foot_hz``, off by default): on a walk the simulated stance ankles
-    stand closer to the reference's, as often tracked, and feet on the floor get no pull."""
-    from dataclasses import replace
-    from physguide_physics.tracker import TrackerConfig
+@pytest.fixture(scope='module')
+def walk(mocap_dir):
+    """The walk CMU 07_03 retargeted onto its fitted body: (humanoid, retarget, ankle joint indices)."""
     from physguide_physics.skeleton import JOINTS
     canon = to_canonical(read_bvh(mocap_dir / 'cmu_iclone' / 'All_BVH' / 'subjects' / '007' / '007_03.bvh'))
     pos = resample(canon.positions, canon.fps, 30.0)
     hum = build_humanoid(BodyDims.fit(pos, canon.height_m))
-    rt = Retargeter(hum).retarget(pos, 30.0)
-    ankles = [JOINTS.index('left_ankle'), JOINTS.index('right_ankle')]
+    return hum, Retargeter(hum).retarget(pos, 30.0), [JOINTS.index('left_ankle'), JOINTS.index('right_ankle')]
+
+
+def test_swing_feet_land_where_the_reference_steps(walk):
+    """Swing-foot placement (``foot_hz``, off by default): on a walk the simulated stance ankles
+    stand closer to the reference's, as often tracked, and feet on the floor get no pull."""
+    from dataclasses import replace
+    from physguide_physics.tracker import TrackerConfig
+    hum, rt, ankles = walk
     figures = {}
     for hz in (0.0, 6.0):
         res = Tracker(hum, replace(TrackerConfig(), foot_hz=hz)).simulate(
@@ -236,18 +241,13 @@ def test_swing_feet_land_where_the_reference_steps(mocap_dir):
     assert a.success.all()
 
 
-def test_stance_feet_stand_as_the_reference_does(mocap_dir):
+def test_stance_feet_stand_as_the_reference_does(walk):
     """The ankle strategy (``stance_foot``, on by default): on a walk the simulated stance soles
     pitch as the reference's do and the stance ankles stand closer to the reference's height, as
     often tracked; a foot off the floor gets no offset, and re-simulation stays exact."""
     from dataclasses import replace
     from physguide_physics.tracker import TrackerConfig
-    from physguide_physics.skeleton import JOINTS
-    canon = to_canonical(read_bvh(mocap_dir / 'cmu_iclone' / 'All_BVH' / 'subjects' / '007' / '007_03.bvh'))
-    pos = resample(canon.positions, canon.fps, 30.0)
-    hum = build_humanoid(BodyDims.fit(pos, canon.height_m))
-    rt = Retargeter(hum).retarget(pos, 30.0)
-    ankles = [JOINTS.index('left_ankle'), JOINTS.index('right_ankle')]
+    hum, rt, ankles = walk
     figures = {}
     for share in (0.0, 1.0):
         tr = Tracker(hum, replace(TrackerConfig(), stance_foot=share))
