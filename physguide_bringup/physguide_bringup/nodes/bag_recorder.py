@@ -4,13 +4,16 @@ Topics are subscribed as soon as a publisher for them appears (their type is
 taken from the graph), with a QoS that matches every publisher: reliable when
 all publishers are reliable, best effort otherwise. Messages are written as
 the serialized bytes that arrived, stamped with the receive time (the node's
-clock, so /clock when ``use_sim_time`` is set).
+clock, so /clock when ``use_sim_time`` is set). While messages still arrive (one in the last
+``RECEIVING_S``) the node counts as busy, so a graph that drains after its input ends keeps
+recording an upstream node that is still working through its queue.
 """
 
 from __future__ import annotations
 
 import sys
 import threading
+import time
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -20,6 +23,10 @@ from physguide_physics.node_runtime import CheckedParameters, run_node
 
 from ..bagio import STORAGES, BagError, BagWriter
 from ..msgtypes import message_class
+
+
+#: a message within this many seconds: the recorder is still receiving (busy for the graph's drain)
+RECEIVING_S = 3.0
 
 
 class BagRecorderNode(CheckedParameters, Node):
@@ -53,6 +60,7 @@ class BagRecorderNode(CheckedParameters, Node):
         self._subs = {}
         self.counts = {name: 0 for name in self._wanted}
         self.finished = threading.Event()
+        self._last_message = None        # monotonic time of the last message written
         self._discover()
         self._timer = self.create_timer(0.1, self._discover)
         self.get_logger().info(f'recording {", ".join(sorted(self._wanted))} to {output}')
@@ -94,9 +102,19 @@ class BagRecorderNode(CheckedParameters, Node):
             if self._writer is None or self.finished.is_set():
                 return
             self._writer.write(topic, self.get_clock().now().nanoseconds, data)
+            self._last_message = time.monotonic()
             self.counts[topic] += 1
             if self._max and self._writer.count >= self._max:
                 self.finished.set()
+
+    def busy(self) -> bool:
+        """Whether messages are still arriving (one written in the last ``RECEIVING_S``)."""
+        last = self._last_message
+        return last is not None and time.monotonic() - last < RECEIVING_S
+
+    def pending_frames(self) -> int:
+        """1 while messages are still arriving (the graph's drain waits for it), else 0."""
+        return int(self.busy())
 
     def close(self) -> None:
         """Finish the bag (writes its metadata); safe to call twice."""
