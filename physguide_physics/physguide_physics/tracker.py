@@ -11,7 +11,7 @@ MuJoCo steps per frame, 480 Hz by default, real gravity and floor contact):
   Jacobians; the servos' damping on the reference velocity is added back;
 * optionally (``foot_hz``) swing-foot placement: hinge torques J^T F of each leg whose foot
   is off the floor, F a PD toward the reference's ankle position;
-* the ankle strategy (``stance_foot``, on by default): each foot on the floor has its ankle servos'
+* optionally (``stance_foot``) the ankle strategy: each foot on the floor has its ankle servos'
   targets turned by the rotation (pitch and roll) that takes the simulated foot to the
   reference foot's orientation in the world, so the sole stands as the reference's does even
   while the body leans away from the reference, and the ankle pushes the body back;
@@ -77,10 +77,12 @@ class TrackerConfig:
                                       #: leg's mass; 0: off. For clean references (motion capture) 6 lands
                                       #: the feet where they step; estimated references are better off
                                       #: without it (their feet are less sure than their posture)
-    stance_foot: float = 1.0          #: ankle strategy: share (0..2) of the world pitch and roll between the
+    stance_foot: float = 0.0          #: ankle strategy: share (0..2) of the world pitch and roll between the
                                       #: simulated and the reference foot added to the ankle servos' targets of
-                                      #: each foot on the floor (0: off, the ankles track their angles only;
-                                      #: 1, the default: the sole turned all the way to the reference's)
+                                      #: each foot on the floor (0, the default: off, the ankles track their
+                                      #: angles only; 1: the sole turned all the way to the reference's). On
+                                      #: average it lowers the stance ankle error, but it doubles it on some
+                                      #: motions (validation clips of CMU subject 78), so it is off by default
     reseed_on_floor: bool = True      #: (re-)seed with the lowest point on the floor, not only out of it: a
                                       #: reference floating above the floor would drop the character and fail again
     reseed_blend: int = 15            #: after a re-seed the published output (TrackResult.output) glides from

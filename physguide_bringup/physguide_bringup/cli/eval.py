@@ -160,7 +160,7 @@ def add_arguments(sub) -> None:
     ev.add_argument('--stance-foot', type=float,
                     help='the tracker\'s ankle strategy in every row: share (0..2) of the world pitch and roll '
                          'between the simulated and the reference foot added to the ankle servos\' targets of each '
-                         'foot on the floor (0: off; the physics_tracker\'s stance_foot)')
+                         'foot on the floor (0: off, the default; the physics_tracker\'s stance_foot)')
     ev.add_argument('--mirror', choices=('all', 'encoder', 'none'),
                     help='also run the networks on each window\'s mirror image and average the two answers: '
                          'all (the encoder\'s Gaussians and the denoiser\'s predictions; the default), encoder or none '
