@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -105,16 +106,27 @@ def wait_until(pred, timeout: float = 30.0, period: float = 0.1) -> bool:
 
 
 _PUBLISH_KEYPOINTS = '''
-import sys, time, rclpy
+import json, sys, time, rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from physguide_bringup.msgtypes import message_class
 from physguide_msgs.msg import Keypoints2D
-n, topic = int(sys.argv[1]), sys.argv[2]
+n, topic, answers = int(sys.argv[1]), sys.argv[2], json.loads(sys.argv[3])
 rclpy.init()
 node = rclpy.create_node('physguide_test_keypoints')
-pub = node.create_publisher(Keypoints2D, topic, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+counts = {t: 0 for t in answers}
+
+def counter(t):
+    def cb(_msg):
+        counts[t] += 1
+    return cb
+subs = [node.create_subscription(message_class(mt), t, counter(t), qos) for t, mt in answers.items()]
+pub = node.create_publisher(Keypoints2D, topic, qos)
 deadline = time.monotonic() + 30
-while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
-    time.sleep(0.05)
+# the answers' publishers matched before the first frame, or their first answers are missed
+while time.monotonic() < deadline and (pub.get_subscription_count() == 0
+                                       or any(s.get_publisher_count() == 0 for s in subs)):
+    rclpy.spin_once(node, timeout_sec=0.05)
 for i in range(n):
     m = Keypoints2D(layout='coco17', person_id=0, image_width=640, image_height=480)
     m.header.stamp.sec = 100 + i
@@ -122,17 +134,22 @@ for i in range(n):
     m.y = [200.0 + 5 * k for k in range(17)]
     m.confidence = [0.9] * 17
     pub.publish(m)
-    time.sleep(0.02)
-time.sleep(0.5)
-print('published', n)
+    rclpy.spin_once(node, timeout_sec=0.02)
+end = time.monotonic() + (60 if answers else 0.5)
+while time.monotonic() < end and not (answers and all(c >= n for c in counts.values())):
+    rclpy.spin_once(node, timeout_sec=0.05)
+print('published', n, 'answers', json.dumps(counts))
 '''
 
 
-def publish_keypoints(n: int, topic: str = 'keypoints') -> None:
-    """Publish ``n`` valid COCO-17 frames (stamps 100, 101, ... s) from a separate process."""
-    res = subprocess.run([sys.executable, '-c', _PUBLISH_KEYPOINTS, str(n), topic],
-                         capture_output=True, text=True, timeout=60)
+def publish_keypoints(n: int, topic: str = 'keypoints', answers: dict | None = None) -> dict:
+    """Publish ``n`` valid COCO-17 frames (stamps 100, 101, ... s) from a separate process.
+    ``answers`` ({topic: pkg/msg/Type}): also wait (up to 60 s) until each of these topics has
+    carried ``n`` messages, so that a graph has answered every frame; returns their counts."""
+    res = subprocess.run([sys.executable, '-c', _PUBLISH_KEYPOINTS, str(n), topic, json.dumps(answers or {})],
+                         capture_output=True, text=True, timeout=120)
     assert res.returncode == 0 and f'published {n}' in res.stdout, res.stderr[-2000:]
+    return json.loads(res.stdout.split('answers', 1)[1])
 
 
 _FEED_AND_COUNT = '''

@@ -13,6 +13,8 @@ from helpers import (CONFIG, physguide, publish_keypoints, start_physguide, stop
 from physguide_bringup.bagio import bag_info, read_messages
 from physguide_bringup.sample import FAULTS, write_sample_bag
 
+ANSWERS = {'/keypoints/status': 'physguide_msgs/msg/TrackingStatus',
+           '/keypoints/checked': 'physguide_msgs/msg/Keypoints2D'}
 MODES = [pytest.param([], id='one-process'), pytest.param(['--processes'], id='processes')]
 
 
@@ -36,9 +38,12 @@ def test_two_node_graph_runs_and_stops_cleanly(tmp_path, mode, sig):
     try:
         wait_for_nodes('keypoints_check', 'bag_recorder')
         wait_for_subscriptions('bag_recorder', '/keypoints/status', '/keypoints/checked')
-        publish_keypoints(10)
+        # the signal comes once the check has answered every frame (on a loaded machine the graph
+        # can lag its input by seconds, and a stop drops what a node has not yet answered)
+        answers = publish_keypoints(10, answers=ANSWERS)
     finally:
         code, _, err = stop(proc, sig)
+    assert answers == {t: 10 for t in ANSWERS}
     assert code == 0, err
     assert 'Traceback' not in err
     counts = {t.name: t.count for t in bag_info(tmp_path / 'out').topics}   # the bag was finalised

@@ -28,6 +28,7 @@ from .registry import load_class, lookup
 
 EXIT_OK, EXIT_NODE_FAILED, EXIT_BAD_CONFIG = 0, 1, 2
 SETTLE_S = 0.5   #: seconds without a busy node before an in-process graph stops (delivery of the last messages)
+SIGNAL_GRACE_S = 1.0  #: seconds an in-process graph spins on after SIGINT / SIGTERM while a node is busy
 
 
 def _log(msg: str) -> None:
@@ -125,6 +126,7 @@ def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
                     break
             if stop.signum is not None:
                 _log(f'received {signal.Signals(stop.signum).name}; stopping')
+                _grace(stop, busy_nodes)
             executor.shutdown(timeout_sec=5.0)
             spinner.join(timeout=5.0)
             return code
@@ -135,6 +137,16 @@ def run_in_process(graph: GraphConfig, threads: int | None = None) -> int:
                 except Exception as err:  # noqa: BLE001
                     _log(f'error while stopping {node.get_name()}: {err}')
             rclpy.try_shutdown()
+
+
+def _grace(stop: _StopFlag, busy_nodes) -> None:
+    """After a stop signal, let an in-process graph's busy nodes (a recorder that has just been
+    sent messages) take what has reached them: at most SIGNAL_GRACE_S, cut short by a second
+    signal."""
+    stop.event.clear()
+    end = time.monotonic() + SIGNAL_GRACE_S
+    while busy_nodes() and time.monotonic() < end and not stop.event.wait(0.05):
+        pass
 
 
 class _Drain:
