@@ -128,3 +128,36 @@ def test_one_process_executor_runs_every_node_at_once():
     finally:
         rclpy.try_shutdown(context=context)
     assert len(set(passed)) == n, f'{len(set(passed))} of {n} nodes ran a callback while the others were in one'
+
+
+def test_a_stop_signal_leaves_busy_nodes_a_bounded_grace():
+    """After SIGINT / SIGTERM a graph in one process spins on while a node is busy, at most
+    SIGNAL_GRACE_S, and a second signal ends the grace at once."""
+    import threading
+    import time
+
+    from physguide_bringup.runner import SIGNAL_GRACE_S, _grace, _StopFlag
+
+    def busy_for(calls, then=None):
+        seen = []
+
+        def busy_nodes():
+            seen.append(1)
+            if len(seen) == calls and then:
+                then()
+            return {'bag_recorder': 3} if len(seen) <= calls else {}
+        return busy_nodes, seen
+    stop = _StopFlag()
+    stop.event.set()                                  # the first signal
+    busy_nodes, seen = busy_for(3)
+    _grace(stop, busy_nodes)
+    assert len(seen) == 4                             # on until the node was no longer busy
+    busy_nodes, seen = busy_for(10 ** 9)              # busy throughout
+    done = threading.Event()
+    t0 = time.monotonic()
+    threading.Thread(target=lambda: (_grace(stop, busy_nodes), done.set()), daemon=True).start()
+    assert done.wait(60.0)                            # bounded
+    assert time.monotonic() - t0 >= SIGNAL_GRACE_S
+    busy_nodes, seen = busy_for(3, then=stop.event.set)   # a second signal during the grace
+    _grace(stop, busy_nodes)
+    assert len(seen) == 3
