@@ -14,7 +14,10 @@ MuJoCo steps per frame, 480 Hz by default, real gravity and floor contact):
 * optionally (``stance_foot``) the ankle strategy: each foot on the floor has its ankle servos'
   targets turned by the rotation (pitch and roll) that takes the simulated foot to the
   reference foot's orientation in the world, so the sole stands as the reference's does even
-  while the body leans away from the reference, and the ankle pushes the body back;
+  while the body leans away from the reference, and the ankle pushes the body back; only while
+  the reference foot is on the floor with a near-level sole (``stance_foot_tilt``,
+  ``stance_foot_height``: turned toward a running reference's heel strike or push-off, the foot
+  lifted the body off the floor);
 * a residual root force and torque (residual force control): a PD on the root's position and
   orientation error plus whatever part of the root wrench the feet cannot carry, clipped to
   ``residual_force`` times body weight and ``residual_torque`` times body weight times height.
@@ -81,8 +84,13 @@ class TrackerConfig:
                                       #: simulated and the reference foot added to the ankle servos' targets of
                                       #: each foot on the floor (0, the default: off, the ankles track their
                                       #: angles only; 1: the sole turned all the way to the reference's). On
-                                      #: average it lowers the stance ankle error, but it doubles it on some
-                                      #: motions (validation clips of CMU subject 78), so it is off by default
+                                      #: average it lowers the stance ankle error; without the guards below it
+                                      #: doubled it on running (validation clip CMU 78_07). Off by default until
+                                      #: the guarded strategy is scored on the held-out splits
+    stance_foot_tilt: float = 0.45    #: the ankle strategy leaves a foot alone while the reference's sole is
+                                      #: tilted more than this (rad) from level (a heel strike, a push-off)
+    stance_foot_height: float = 0.03  #: ... or while the reference foot's lowest point is higher than this
+                                      #: (m) above the floor (the reference lifts it)
     reseed_on_floor: bool = True      #: (re-)seed with the lowest point on the floor, not only out of it: a
                                       #: reference floating above the floor would drop the character and fail again
     reseed_blend: int = 15            #: after a re-seed the published output (TrackResult.output) glides from
@@ -210,6 +218,10 @@ class Tracker:
             joints = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f'{side}_ankle_{ax}') for ax in 'xy']
             self._feet[k].update(body=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f'{side}_ankle'),
                                  joints=joints, actuators=[act_of[j] for j in joints])
+            ref_bodies = {mujoco.mj_name2id(self.ref_model, mujoco.mjtObj.mjOBJ_BODY, f'{side}_{b}')
+                          for b in ('ankle', 'foot')}
+            self._feet[k]['ref_geoms'] = np.array([g for g in range(self.ref_model.ngeom)
+                                                   if self.ref_model.geom_bodyid[g] in ref_bodies])
         self._quat = np.zeros(4)
         self._rotvec = np.zeros(3)
 
@@ -393,16 +405,23 @@ class Tracker:
 
     def _stance_feet(self, ref_data, out: np.ndarray) -> np.ndarray:
         """Servo target offsets (nu,) of the ankle strategy: for each foot on the floor in the
-        simulation, ``stance_foot`` times the rotation from the simulated foot to the reference's
-        (world frame, ``ref_data`` at the reference pose), resolved on its ankle's pitch and roll
-        hinges (least squares on their world axes); written into ``out``."""
-        mj, d = self._mj, self.data
+        simulation whose reference foot is on the floor too (within ``stance_foot_height``) with a
+        sole within ``stance_foot_tilt`` of level, ``stance_foot`` times the rotation from the
+        simulated foot to the reference's (world frame, ``ref_data`` at the reference pose),
+        resolved on its ankle's pitch and roll hinges (least squares on their world axes); written
+        into ``out``."""
+        mj, d, cfg = self._mj, self.data, self.config
         out[:] = 0.0
         touching = set(self._floor_contacts()[1].tolist())
         for foot in self._feet:
             if not foot['bodies'] & touching:
                 continue
             b = foot['body']
+            # only where the reference stands on a near-level sole: turning a foot toward a heel
+            # strike or a push-off lifts the body off the floor
+            if (np.arccos(np.clip(ref_data.xmat[b][8], -1.0, 1.0)) > cfg.stance_foot_tilt
+                    or geoms_lowest_z(self.ref_model, ref_data, foot['ref_geoms']) > cfg.stance_foot_height):
+                continue
             err = ref_data.xmat[b].reshape(3, 3) @ d.xmat[b].reshape(3, 3).T
             mj.mju_mat2Quat(self._quat, err.ravel())
             mj.mju_quat2Vel(self._rotvec, self._quat, 1.0)

@@ -278,6 +278,26 @@ def test_stance_feet_stand_as_the_reference_does(walk):
     tr.ref_data.qpos[:] = rt.qpos[0]
     tr._mj.mj_kinematics(tr.ref_model, tr.ref_data)
     assert np.all(tr._stance_feet(tr.ref_data, np.empty(tr.model.nu)) == 0.0)
+    # the guards: on the floor, a foot whose reference pitches its sole a little is turned; one
+    # whose reference lifts the foot, or tilts its sole past stance_foot_tilt, is left alone
+    mj = tr._mj
+    pitch = [int(tr.ref_model.jnt_qposadr[mj.mj_name2id(tr.ref_model, mj.mjtObj.mjOBJ_JOINT, f'{side}_ankle_y')])
+             for side in ('left', 'right')]
+
+    def offsets(config, turn=0.0, lift=0.0):
+        tr = Tracker(hum, config)
+        tr.simulate(rt.qpos[:10], commit=10)           # standing on the floor, in contact
+        tr.ref_data.qpos[:] = rt.qpos[9]
+        tr.ref_data.qpos[pitch] += turn
+        tr.ref_data.qpos[2] += lift
+        mj.mj_kinematics(tr.ref_model, tr.ref_data)
+        return np.abs(tr._stance_feet(tr.ref_data, np.empty(tr.model.nu))).max()
+    on = replace(TrackerConfig(), stance_foot=1.0)
+    no_height = replace(on, stance_foot_height=9.0)
+    assert offsets(no_height, turn=0.1) > 0.05
+    assert offsets(on, lift=0.2) == 0.0
+    assert offsets(no_height, turn=on.stance_foot_tilt + 0.2) == 0.0
+    assert offsets(replace(no_height, stance_foot_tilt=3.2), turn=on.stance_foot_tilt + 0.2) > 0.3
     # streaming: re-simulating the window from a commit gives the same frames again
     tr = Tracker(hum, replace(TrackerConfig(), stance_foot=1.0))
     tr.simulate(rt.qpos[:40], commit=20)

@@ -46,6 +46,10 @@ def cmd_eval(args) -> int:
             if not 0.0 <= args.stance_foot <= 2.0:
                 raise ValueError(f'--stance-foot must be within 0..2, got {args.stance_foot}')
             tracker = replace(tracker, stance_foot=args.stance_foot)
+        if args.stance_foot_tilt is not None:
+            if not 0.0 <= args.stance_foot_tilt <= 3.2:
+                raise ValueError(f'--stance-foot-tilt must be within 0..3.2 rad, got {args.stance_foot_tilt}')
+            tracker = replace(tracker, stance_foot_tilt=args.stance_foot_tilt)
     except ValueError as err:
         return error('physguide eval', str(err))
     data = args.data
@@ -161,6 +165,9 @@ def add_arguments(sub) -> None:
                     help='the tracker\'s ankle strategy in every row: share (0..2) of the world pitch and roll '
                          'between the simulated and the reference foot added to the ankle servos\' targets of each '
                          'foot on the floor (0: off, the default; the physics_tracker\'s stance_foot)')
+    ev.add_argument('--stance-foot-tilt', type=float,
+                    help='the ankle strategy leaves a foot alone while the reference\'s sole is tilted more than '
+                         'this (rad) from level (default 0.45; the physics_tracker\'s stance_foot_tilt)')
     ev.add_argument('--mirror', choices=('all', 'encoder', 'none'),
                     help='also run the networks on each window\'s mirror image and average the two answers: '
                          'all (the encoder\'s Gaussians and the denoiser\'s predictions; the default), encoder or none '

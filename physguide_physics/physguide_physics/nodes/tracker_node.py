@@ -76,6 +76,14 @@ class TrackerNode(CheckedParameters, Node):
                         'reference foot added to the ankle servos\' targets of each foot on the floor, so the sole '
                         'stands as the reference\'s while the body leans (0: off)', floating_point_range=[
                             FloatingPointRange(from_value=0.0, to_value=2.0)], **ro))
+        d('stance_foot_tilt', defaults.stance_foot_tilt, ParameterDescriptor(
+            description='ankle strategy: a foot is left alone while the reference\'s sole is tilted more than this '
+                        '(rad) from level (a heel strike, a push-off)', floating_point_range=[
+                            FloatingPointRange(from_value=0.0, to_value=3.2)], **ro))
+        d('stance_foot_height', defaults.stance_foot_height, ParameterDescriptor(
+            description='ankle strategy: a foot is left alone while the reference foot\'s lowest point is more '
+                        'than this (m) above the floor', floating_point_range=[
+                            FloatingPointRange(from_value=0.0, to_value=1.0)], **ro))
         d('frame_id', 'world', ParameterDescriptor(description='world frame of the outputs', **ro))
         d('publish_tf', True, ParameterDescriptor(description='publish world -> pelvis on /tf when tf2_ros '
                                                               'is installed'))
@@ -87,7 +95,9 @@ class TrackerNode(CheckedParameters, Node):
                             residual_torque=float(gp('residual_torque').value),
                             fail_error=float(gp('fail_error').value),
                             reseed_blend=int(gp('reseed_blend').value), foot_hz=float(gp('foot_hz').value),
-                            stance_foot=float(gp('stance_foot').value))
+                            stance_foot=float(gp('stance_foot').value),
+                            stance_foot_tilt=float(gp('stance_foot_tilt').value),
+                            stance_foot_height=float(gp('stance_foot_height').value))
         self.tracker = Tracker(self.humanoid, cfg)
         self.frame_id = gp('frame_id').value
         self._lock = threading.Lock()
