@@ -80,3 +80,35 @@ def test_camera_choices_are_the_samplers():
                     assert action.default == 'users'
                     seen.append(name)
     assert sorted(seen) == ['eval', 'train denoiser', 'train encoder']
+
+
+def test_the_denoiser_architecture_options_show_the_networks_defaults():
+    """train denoiser's --width and --dilations say the defaults of models.DenoiserConfig (the CLI
+    writes them without importing torch)."""
+    pytest.importorskip('torch')
+    from physguide_perception.models import DenoiserConfig
+    parser = dict(_commands(cli.train))['train denoiser']
+    helps = {a.dest: a.help for a in parser._actions}
+    assert f'(default {DenoiserConfig.width})' in helps['width']
+    assert f"(default {','.join(str(d) for d in DenoiserConfig.dilations)})" in helps['dilations']
+
+
+@pytest.mark.parametrize('bad', [['--dilations', '1,x'], ['--dilations', '1,0'], ['--width', '4']])
+def test_a_bad_denoiser_architecture_is_refused_before_any_work(bad, tmp_path):
+    pytest.importorskip('torch')
+    res = physguide('train', 'denoiser', '--data', str(tmp_path / 'none'), '--out', str(tmp_path), *bad)
+    assert res.returncode == 2, res.stderr
+    assert 'need --width >= 8 and --dilations as positive integers' in res.stderr
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize('option, value', [('--stance-foot', '2.5'), ('--stance-foot-tilt', '-0.1'),
+                                           ('--stance-foot-height', '1.5')])
+def test_eval_refuses_an_ankle_strategy_setting_outside_the_nodes_range(option, value, tmp_path):
+    """eval's ankle strategy options take the physics_tracker parameters' ranges
+    (tracker.STANCE_FOOT_RANGES, which the node declares)."""
+    from physguide_physics.tracker import STANCE_FOOT_RANGES
+    lo, hi = STANCE_FOOT_RANGES[option[2:].replace('-', '_')]
+    res = physguide('eval', '--data', str(tmp_path), option, value)
+    assert res.returncode == 1, res.stderr
+    assert f'{option} must be within {lo:g}..{hi:g}, got {float(value)}' in res.stderr

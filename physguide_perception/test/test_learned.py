@@ -30,6 +30,8 @@ def data(tmp_path_factory):
 @needs_data
 def test_smoke_training_lowers_the_losses_and_exports_with_parity(data, tmp_path):
     from physguide_perception.export import export, parity
+    from physguide_perception.models import DenoiserConfig
+    from physguide_perception.runtime import MotionModels
     from physguide_perception.training import (DenoiserTrainConfig, EncoderTrainConfig, train_denoiser,
                                                train_encoder)
     models = tmp_path / 'models'
@@ -40,7 +42,10 @@ def test_smoke_training_lowers_the_losses_and_exports_with_parity(data, tmp_path
     # first epoch): the root's depth (one camera) is not learned yet, and its term wanders either way
     assert enc['final']['val_mpjpe_mm'] < 0.97 * enc['initial']['val_mpjpe_mm']
     assert enc['final']['val_mpjpe_mm'] <= enc['first']['val_mpjpe_mm']
-    den = train_denoiser(data, models, DenoiserTrainConfig(epochs=4, cache_windows=24, workers=1),
+    # a denoiser of another shape than the shipped one (train denoiser --width --dilations): its
+    # architecture goes into the checkpoint, model.json and the ONNX graph
+    arch = DenoiserConfig(width=96, dilations=(1, 2, 1))
+    den = train_denoiser(data, models, DenoiserTrainConfig(epochs=4, cache_windows=24, workers=1), arch,
                          progress=False)
     # the denoiser's validation set gains the guided windows once the cache is rolled out, so its
     # total is not comparable across that epoch; the joint error on it is what must fall
@@ -55,6 +60,12 @@ def test_smoke_training_lowers_the_losses_and_exports_with_parity(data, tmp_path
     assert set(meta['files']) == {'encoder.onnx', 'denoiser.onnx'}
     diff = parity(models, tmp_path / 'onnx')
     assert max(diff.values()) <= 1e-4, diff
+    assert meta['denoiser']['width'] == 96 and list(meta['denoiser']['dilations']) == [1, 2, 1]
+    from physguide_perception.guidance import CONDITION_DIM
+    run = MotionModels(tmp_path / 'onnx')
+    mu, _ = run.encode(np.random.default_rng(0).normal(size=(16, 56)))
+    x0 = run.denoise(mu, 500, np.zeros((16, CONDITION_DIM)))
+    assert x0.shape == mu.shape and np.isfinite(x0).all()
 
 
 @needs_data

@@ -62,7 +62,18 @@ def cmd_train_denoiser(args) -> int:
     missing = training_extras('physguide train denoiser')
     if missing is not None:
         return missing
+    from physguide_perception.models import DenoiserConfig
     from physguide_perception.training import DenoiserTrainConfig, TrainingError, train_denoiser
+    width = DenoiserConfig.width if args.width is None else args.width
+    try:
+        dilations = (DenoiserConfig.dilations if args.dilations is None
+                     else tuple(int(d) for d in args.dilations.split(',')))
+    except ValueError:
+        dilations = ()
+    if width < 8 or not dilations or min(dilations) < 1:
+        return error('physguide train denoiser', f'need --width >= 8 and --dilations as positive integers '
+                     f'separated by commas (got --width {width} --dilations {args.dilations!r})', code=2)
+    model_cfg = DenoiserConfig(width=width, dilations=dilations)
     bad = data_or_error(args.data, 'physguide train denoiser')
     if bad is not None:
         return bad
@@ -72,7 +83,7 @@ def cmd_train_denoiser(args) -> int:
                               camera=camera_sampler(args.cameras), landmark_rate=args.landmark_rate,
                               w_foot_height=args.w_foot_height, w_foot_vel=args.w_foot_vel, mirror=args.mirror)
     try:
-        s = train_denoiser(args.data, args.out, cfg, progress=not args.no_progress)
+        s = train_denoiser(args.data, args.out, cfg, model_cfg, progress=not args.no_progress)
     except TrainingError as err:
         return error('physguide train denoiser', str(err))
     f = s['final']
@@ -176,6 +187,12 @@ def add_arguments(sub) -> None:
     td.add_argument('--cache-windows', type=int, default=6000, help='rolled-out and tracked windows in the cache (default 6000; at most the '
                                                         'training windows)')
     td.add_argument('--workers', type=int, default=2, help='processes tracking the cache (default 2)')
+    # the architecture's defaults are models.DenoiserConfig's (not imported here: it needs torch)
+    td.add_argument('--width', type=int, default=None,
+                    help='channels of the denoiser\'s temporal convolutions (default 192)')
+    td.add_argument('--dilations', default=None,
+                    help='the residual blocks\' temporal dilations, one block per entry, separated by commas '
+                    '(default 1,2,4,1)')
     te.set_defaults(func=cmd_train_encoder)
     td.set_defaults(func=cmd_train_denoiser)
     tx = tsub.add_parser('export', help='export both networks to ONNX and check parity with torch',
