@@ -54,6 +54,10 @@ G = 9.81
 GLIDE_STANDS = 0.01
 
 
+#: the ankle strategy's settings and their ranges (the physics_tracker parameters and ``physguide eval``'s options)
+STANCE_FOOT_RANGES = {'stance_foot': (0.0, 2.0), 'stance_foot_tilt': (0.0, 3.2), 'stance_foot_height': (0.0, 1.0)}
+
+
 @dataclass(frozen=True)
 class TrackerConfig:
     """Settings of the tracker (defaults are what the benchmark measures)."""
@@ -413,13 +417,15 @@ class Tracker:
         mj, d, cfg = self._mj, self.data, self.config
         out[:] = 0.0
         touching = set(self._floor_contacts()[1].tolist())
+        # the sole's tilt is arccos of the foot's z axis' up component: compared as that cosine
+        min_up = np.cos(cfg.stance_foot_tilt) if cfg.stance_foot_tilt < np.pi else -np.inf
         for foot in self._feet:
             if not foot['bodies'] & touching:
                 continue
             b = foot['body']
             # only where the reference stands on a near-level sole: turning a foot toward a heel
             # strike or a push-off lifts the body off the floor
-            if (np.arccos(np.clip(ref_data.xmat[b][8], -1.0, 1.0)) > cfg.stance_foot_tilt
+            if (ref_data.xmat[b][8] < min_up
                     or geoms_lowest_z(self.ref_model, ref_data, foot['ref_geoms']) > cfg.stance_foot_height):
                 continue
             err = ref_data.xmat[b].reshape(3, 3) @ d.xmat[b].reshape(3, 3).T
@@ -427,7 +433,7 @@ class Tracker:
             mj.mju_quat2Vel(self._rotvec, self._quat, 1.0)
             axes = d.xaxis[foot['joints']].T                       # (3, 2) world hinge axes
             delta = np.linalg.lstsq(axes, self._rotvec, rcond=None)[0]
-            out[foot['actuators']] = self.config.stance_foot * delta
+            out[foot['actuators']] = cfg.stance_foot * delta
         return out
 
     # --- contacts ---------------------------------------------------------------------------------

@@ -40,16 +40,15 @@ def cmd_eval(args) -> int:
         if args.landmark_orientation:
             base = replace(base, fusion=replace(base.fusion, orientation=args.landmark_orientation))
         base.validate()
-        from physguide_physics.tracker import TrackerConfig
+        from physguide_physics.tracker import STANCE_FOOT_RANGES, TrackerConfig
         tracker = TrackerConfig()
-        if args.stance_foot is not None:
-            if not 0.0 <= args.stance_foot <= 2.0:
-                raise ValueError(f'--stance-foot must be within 0..2, got {args.stance_foot}')
-            tracker = replace(tracker, stance_foot=args.stance_foot)
-        if args.stance_foot_tilt is not None:
-            if not 0.0 <= args.stance_foot_tilt <= 3.2:
-                raise ValueError(f'--stance-foot-tilt must be within 0..3.2 rad, got {args.stance_foot_tilt}')
-            tracker = replace(tracker, stance_foot_tilt=args.stance_foot_tilt)
+        for name, (lo, hi) in STANCE_FOOT_RANGES.items():
+            value = getattr(args, name)
+            if value is None:
+                continue
+            if not lo <= value <= hi:
+                raise ValueError(f"--{name.replace('_', '-')} must be within {lo:g}..{hi:g}, got {value}")
+            tracker = replace(tracker, **{name: value})
     except ValueError as err:
         return error('physguide eval', str(err))
     data = args.data
@@ -168,6 +167,9 @@ def add_arguments(sub) -> None:
     ev.add_argument('--stance-foot-tilt', type=float,
                     help='the ankle strategy leaves a foot alone while the reference\'s sole is tilted more than '
                          'this (rad) from level (default 0.45; the physics_tracker\'s stance_foot_tilt)')
+    ev.add_argument('--stance-foot-height', type=float,
+                    help='... or while the reference foot\'s lowest point is more than this (m) above the floor '
+                         '(default 0.03; the physics_tracker\'s stance_foot_height)')
     ev.add_argument('--mirror', choices=('all', 'encoder', 'none'),
                     help='also run the networks on each window\'s mirror image and average the two answers: '
                          'all (the encoder\'s Gaussians and the denoiser\'s predictions; the default), encoder or none '

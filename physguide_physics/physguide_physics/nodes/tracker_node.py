@@ -34,7 +34,12 @@ from ..conversions import contact_array, doubles, joint_state, reference_from_re
 from ..body import body_to_json, load_body
 from ..humanoid import build_humanoid
 from ..skeleton import JOINTS
-from ..tracker import Tracker, TrackerConfig
+from ..tracker import STANCE_FOOT_RANGES, Tracker, TrackerConfig
+
+
+def _stance_range(name: str) -> list:
+    lo, hi = STANCE_FOOT_RANGES[name]
+    return [FloatingPointRange(from_value=lo, to_value=hi)]
 
 
 class TrackerNode(CheckedParameters, Node):
@@ -74,16 +79,16 @@ class TrackerNode(CheckedParameters, Node):
         d('stance_foot', defaults.stance_foot, ParameterDescriptor(
             description='ankle strategy: share of the world pitch and roll between the simulated and the '
                         'reference foot added to the ankle servos\' targets of each foot on the floor, so the sole '
-                        'stands as the reference\'s while the body leans (0: off)', floating_point_range=[
-                            FloatingPointRange(from_value=0.0, to_value=2.0)], **ro))
+                        'stands as the reference\'s while the body leans (0: off)',
+            floating_point_range=_stance_range('stance_foot'), **ro))
         d('stance_foot_tilt', defaults.stance_foot_tilt, ParameterDescriptor(
             description='ankle strategy: a foot is left alone while the reference\'s sole is tilted more than this '
-                        '(rad) from level (a heel strike, a push-off)', floating_point_range=[
-                            FloatingPointRange(from_value=0.0, to_value=3.2)], **ro))
+                        '(rad) from level (a heel strike, a push-off)',
+            floating_point_range=_stance_range('stance_foot_tilt'), **ro))
         d('stance_foot_height', defaults.stance_foot_height, ParameterDescriptor(
             description='ankle strategy: a foot is left alone while the reference foot\'s lowest point is more '
-                        'than this (m) above the floor', floating_point_range=[
-                            FloatingPointRange(from_value=0.0, to_value=1.0)], **ro))
+                        'than this (m) above the floor',
+            floating_point_range=_stance_range('stance_foot_height'), **ro))
         d('frame_id', 'world', ParameterDescriptor(description='world frame of the outputs', **ro))
         d('publish_tf', True, ParameterDescriptor(description='publish world -> pelvis on /tf when tf2_ros '
                                                               'is installed'))
