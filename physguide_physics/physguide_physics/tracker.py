@@ -132,6 +132,7 @@ class TrackResult:
     residual: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))  #: (N, 6) mean residual wrench
     output: np.ndarray | None = None  #: (N, nq) what to publish: ``qpos``, except after a re-seed, where it
                                       #: glides from the failed character to the re-seeded one (reseed_blend)
+    fallback: bool = False           #: the frames are the fallback reference's (see :meth:`Tracker.simulate`)
 
 
 def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -491,13 +492,47 @@ class Tracker:
         out[3:7] = _qmul(_qpow(q_off, w), q[3:7])
         return out
 
-    def simulate(self, reference: np.ndarray, commit: int = 0, frames: int | None = None) -> TrackResult:
+    def simulate(self, reference: np.ndarray, commit: int = 0, frames: int | None = None,
+                 fallback: np.ndarray | None = None) -> TrackResult:
         """Track (N, nq) reference frames from the committed state; commit the first ``commit``.
 
         ``frames`` (default all N, at least ``commit``): simulate only the first ``frames``; the
         later reference frames then only shape the reference's velocities and accelerations at
         the end of the simulated ones, so those frames come out exactly as in a simulation of all
-        N (a commit needs only its committed frames). The result holds ``frames`` frames."""
+        N (a commit needs only its committed frames). The result holds ``frames`` frames.
+
+        ``fallback`` ((N, nq), with ``commit`` > 0): a second reference for the same frames. When
+        a committed frame of ``reference`` fails, ``fallback`` is simulated from the same committed
+        state, and if it tracks every committed frame it is committed instead (the result's
+        ``fallback`` is then True); otherwise the first simulation stands."""
+        ref = np.asarray(reference)
+        if fallback is None or commit == 0:
+            return self._simulate(reference, commit, frames)
+        fallback = np.asarray(fallback)
+        if fallback.shape != ref.shape:
+            raise ValueError(f'fallback must have the reference\'s shape {ref.shape}, got {fallback.shape}')
+        before = self._state()
+        first = self._simulate(reference, commit, frames)
+        if first.success[:commit].all():
+            return first
+        after = self._state()
+        self._restore(before)
+        other = self._simulate(fallback, commit, frames)
+        if other.success[:commit].all():
+            other.fallback = True
+            return other
+        self._restore(after)
+        return first
+
+    def _state(self) -> tuple:
+        """What a commit moves on: the committed simulation state and the output's glide."""
+        return (self._committed, self._glide_committed, self._glide_i_committed, self._last_out, self._last_ref)
+
+    def _restore(self, state: tuple) -> None:
+        (self._committed, self._glide_committed, self._glide_i_committed, self._last_out,
+         self._last_ref) = state
+
+    def _simulate(self, reference: np.ndarray, commit: int, frames: int | None) -> TrackResult:
         mj, m, d, cfg = self._mj, self.model, self.data, self.config
         ref = np.array(reference, dtype=np.float64, copy=True)
         if ref.ndim != 2 or ref.shape[1] != self.nq:

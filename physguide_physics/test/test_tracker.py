@@ -117,6 +117,60 @@ def test_resimulation_is_deterministic_and_commits(standing):
     assert np.abs(d.qpos[0, :3] - a.qpos[5, :3]).max() < 0.01
 
 
+def _runaway(hum, n=12):
+    """Standing, then running away sideways at 8 m/s from frame 2: frames the character cannot follow."""
+    ref = np.tile(hum.rest_qpos(), (n, 1))
+    ref[2:, 1] += np.arange(n - 2) * 8.0 / 30.0
+    return ref
+
+
+def test_a_commit_that_fails_commits_a_fallback_that_tracks_every_frame(standing):
+    """The runaway reference fails within its committed frames; the standing fallback tracks them
+    all, so the tracker commits the fallback: its frames come back, and the committed state is the
+    one a plain commit of the fallback leaves (the next window simulates exactly the same)."""
+    hum, _ = standing
+    ref, still = _runaway(hum), np.tile(hum.rest_qpos(), (12, 1))
+    plain = Tracker(hum).simulate(ref, commit=10)
+    assert not plain.success[:10].all() and not plain.fallback
+    tr, other = Tracker(hum), Tracker(hum)
+    res = tr.simulate(ref, commit=10, fallback=still)
+    want = other.simulate(still, commit=10)
+    assert res.fallback and res.success.all()
+    np.testing.assert_array_equal(res.qpos, want.qpos)
+    nxt = np.tile(hum.rest_qpos(), (6, 1))
+    np.testing.assert_array_equal(tr.simulate(nxt, commit=0).qpos, other.simulate(nxt, commit=0).qpos)
+
+
+def test_a_fallback_that_fails_too_leaves_the_first_simulation_committed(standing):
+    hum, _ = standing
+    ref = _runaway(hum)
+    worse = ref.copy()
+    worse[2:, 1] *= 2.0                      # runs away twice as fast
+    tr, other = Tracker(hum), Tracker(hum)
+    res = tr.simulate(ref, commit=10, fallback=worse)
+    want = other.simulate(ref, commit=10)
+    assert not res.fallback and not res.success.all()
+    np.testing.assert_array_equal(res.qpos, want.qpos)
+    assert res.reasons == want.reasons
+    nxt = np.tile(hum.rest_qpos(), (6, 1))
+    np.testing.assert_array_equal(tr.simulate(nxt, commit=0).qpos, other.simulate(nxt, commit=0).qpos)
+
+
+def test_a_fallback_is_not_used_while_the_reference_tracks_or_nothing_is_committed(standing):
+    hum, _ = standing
+    still = np.tile(hum.rest_qpos(), (12, 1))
+    sway = still.copy()
+    sway[:, 7] = np.linspace(0, 0.3, 12)     # the left leg out sideways: tracked
+    tr, other = Tracker(hum), Tracker(hum)
+    res = tr.simulate(sway, commit=10, fallback=_runaway(hum))
+    np.testing.assert_array_equal(res.qpos, other.simulate(sway, commit=10).qpos)
+    assert res.success.all() and not res.fallback
+    probe = tr.simulate(_runaway(hum), commit=0, fallback=still)    # a guided step's re-simulation
+    assert not probe.fallback and not probe.success.all()
+    with pytest.raises(ValueError, match='fallback must have'):
+        tr.simulate(sway, commit=2, fallback=still[:5])
+
+
 def test_walking_clip_from_the_test_split(mocap_dir):
     canon = to_canonical(read_bvh(mocap_dir / 'cmu_iclone' / 'All_BVH' / 'subjects' / '007' / '007_03.bvh'))
     pos = resample(canon.positions, canon.fps, 30.0)
