@@ -54,8 +54,19 @@ part.simulate_frames = 1                      # fewer than it commits
 part_bad = call(part)
 part.commit_frames, part.simulate_frames, part.motion_only = 0, 0, True   # a guided step's call
 motion = call(part)
+run = TrackMotion.Request()                   # a reference that runs away sideways at 8 m/s ...
+run.frame_stamps = [Time(sec=52, nanosec=i * 33_333_333) for i in range(6)]
+run.qpos_names = req.qpos_names
+away = np.tile(hum.rest_qpos(), (6, 1))
+away[:, 1] += np.arange(6) * 8.0 / 30.0
+run.reference_qpos = away.ravel().tolist()
+run.fallback_qpos = np.tile(hum.rest_qpos(), (6, 1)).ravel().tolist()   # ... and standing as its fallback
+run.commit_frames = 3
+fell = call(run)
+run.fallback_qpos = run.fallback_qpos[:7]
+fell_bad = call(run)
 deadline = time.monotonic() + 10
-while time.monotonic() < deadline and min(len(v) for v in got.values()) < 7:   # all three topics
+while time.monotonic() < deadline and min(len(v) for v in got.values()) < 10:   # all three topics
     rclpy.spin_once(node, timeout_sec=0.1)
 print(json.dumps({
     'accepted': ok.accepted, 'success': list(ok.success), 'nq': len(ok.tracked_qpos) // n,
@@ -71,6 +82,8 @@ print(json.dumps({
     'js_names': list(got['joint_states'][0].name) if got['joint_states'] else [],
     'status': [m.reason for m in got['tracking_status']], 'contact_msgs': len(got['contacts']),
     'finite': bool(np.all(np.isfinite(ok.tracked_qpos))),
+    'fallback': [fell.accepted, fell.fallback, list(fell.success), ok.fallback],
+    'fallback_bad': [fell_bad.accepted, fell_bad.message],
 }))
 '''
 
@@ -94,8 +107,11 @@ def test_track_motion_from_another_process(tmp_path):
     assert out['part'] == [True, 2, 2, 2]          # simulate_frames: the response holds those frames
     assert not out['part_bad'][0] and 'simulate_frames 1 is outside' in out['part_bad'][1]
     assert out['motion_only'] == [True, 6, 6, 0, 0]      # the motion alone: no joints, no contacts
-    # the committed frames, in order (5, then 2 of the partly simulated request)
-    assert out['js_stamps'] == [i * 33_333_333 for i in range(5)] + [0, 33_333_333]
+    # the runaway reference fails; the tracker commits its standing fallback, which tracks every frame
+    assert out['fallback'] == [True, True, [True] * 6, False]
+    assert not out['fallback_bad'][0] and 'fallback_qpos has 7 values' in out['fallback_bad'][1]
+    # the committed frames, in order (5, then 2 of the partly simulated request, then 3 of the fallback)
+    assert out['js_stamps'] == [i * 33_333_333 for i in range(5)] + [0, 33_333_333] + [0, 33_333_333, 66_666_666]
     assert out['js_names'][0] == 'left_hip_x'
-    assert out['status'] == ['ok'] * 7 and out['contact_msgs'] == 7
+    assert out['status'] == ['ok'] * 10 and out['contact_msgs'] == 10
     assert code == 0, err

@@ -14,7 +14,8 @@ def stamp_ns(stamp) -> int:
 
 
 def reference_from_request(req, qpos_names: list[str]) -> tuple[np.ndarray | None, str]:
-    """(N, nq) reference in the tracker's qpos order from a TrackMotion request, or (None, why)."""
+    """(N, nq) reference in the tracker's qpos order from a TrackMotion request, or (None, why).
+    The request's ``fallback_qpos`` is checked too (:func:`fallback_from_request` reads it)."""
     n = len(req.frame_stamps)
     names = list(req.qpos_names)
     if n == 0:
@@ -36,8 +37,22 @@ def reference_from_request(req, qpos_names: list[str]) -> tuple[np.ndarray | Non
     sim = int(req.simulate_frames)
     if sim and not max(1, req.commit_frames) <= sim <= n:
         return None, f'simulate_frames {sim} is outside commit_frames..frames sent ({req.commit_frames}..{n})'
+    fallback = getattr(req, 'fallback_qpos', ())
+    if len(fallback) not in (0, values.size):
+        return None, f'fallback_qpos has {len(fallback)} values, expected none or reference_qpos\'s {values.size}'
     order = [names.index(q) for q in qpos_names]
     return values.reshape(n, len(names))[:, order], ''
+
+
+def fallback_from_request(req, qpos_names: list[str]) -> np.ndarray | None:
+    """(N, nq) fallback reference of a TrackMotion request that :func:`reference_from_request`
+    accepted, in the tracker's qpos order; None when it has none."""
+    values = np.asarray(getattr(req, 'fallback_qpos', ()), dtype=np.float64)
+    if values.size == 0:
+        return None
+    names = list(req.qpos_names)
+    order = [names.index(q) for q in qpos_names]
+    return values.reshape(len(req.frame_stamps), len(names))[:, order]
 
 
 def doubles(values) -> array:

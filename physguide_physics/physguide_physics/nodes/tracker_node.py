@@ -30,7 +30,8 @@ from std_srvs.srv import Trigger
 from physguide_msgs.msg import ContactArray, TrackingStatus
 from physguide_msgs.srv import TrackMotion
 
-from ..conversions import contact_array, doubles, joint_state, reference_from_request, root_pose, skeleton_markers
+from ..conversions import (contact_array, doubles, fallback_from_request, joint_state, reference_from_request,
+                           root_pose, skeleton_markers)
 from ..body import body_to_json, load_body
 from ..humanoid import build_humanoid
 from ..skeleton import JOINTS
@@ -147,7 +148,8 @@ class TrackerNode(CheckedParameters, Node):
         with self._lock:
             try:
                 res = self.tracker.simulate(ref, commit=int(req.commit_frames),
-                                            frames=int(req.simulate_frames) or None)
+                                            frames=int(req.simulate_frames) or None,
+                                            fallback=fallback_from_request(req, names))
             except ValueError as err:          # e.g. a window with no finite frame at all
                 resp.accepted, resp.message = False, str(err)
                 return resp
@@ -156,6 +158,7 @@ class TrackerNode(CheckedParameters, Node):
             resp.message = 'ok'
             resp.tracked_qpos = doubles(res.qpos)
             resp.success = [bool(s) for s in res.success]
+            resp.fallback = bool(res.fallback)
             contacts = [] if req.motion_only else [
                 contact_array(Header(stamp=req.frame_stamps[k], frame_id=frame), res.contacts[k]) for k in range(n)]
             if not req.motion_only:
