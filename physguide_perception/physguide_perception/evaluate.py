@@ -184,13 +184,14 @@ def _clip_job(args):
             frames += push(f)
         frames += est.flush()
         wall = time.perf_counter() - t0
+        fallbacks = getattr(est, 'estimator', est).fallbacks
         frames.sort(key=lambda fr: fr.stamp)
         assert [fr.stamp for fr in frames] == list(range(len(gt_q))), 'every input frame yields one output'
         have = np.array([fr.qpos is not None for fr in frames])
         q = np.array([fr.qpos if fr.qpos is not None else gt_q[i] for i, fr in enumerate(frames)])
         joints, coco, lowest = kin(q, lowest=True)
         out[row.name] = {'joints': joints, 'coco': coco, 'lowest': lowest, 'have': have,
-                         'success': np.array([fr.success for fr in frames]), 'wall': wall}
+                         'success': np.array([fr.success for fr in frames]), 'wall': wall, 'fallbacks': fallbacks}
     return {'clip': Path(clip_path).stem, 'gt_joints': gt_joints, 'gt_coco': gt_coco, 'contacts': contacts,
             'rows': out, 'fps': fps,
             'camera': {'kind': kind, 'width': camera.width, 'height': camera.height,
@@ -302,7 +303,7 @@ def evaluate(data_dir: str | Path, split: str = 'test', rows: list[Row] | None =
                             'min_keypoints': rows[0].config.min_keypoints, 'ground': rows[0].config.ground,
                             'ground_quantile': rows[0].config.ground_quantile,
                             'level_feet': rows[0].config.level_feet, 'ground_band': rows[0].config.ground_band,
-                            'mirror': rows[0].config.sampler.mirror},
+                            'mirror': rows[0].config.sampler.mirror, 'fallback': rows[0].config.fallback},
               'tracker': asdict(tracker or TrackerConfig()),
               'seconds': round(time.time() - t0, 1)}
     if plots:
@@ -334,7 +335,8 @@ def _clip_figures(result: dict, row: Row) -> dict:
         m = clip_metrics(o['joints'], result['gt_joints'], o['lowest'], result['contacts'],
                          o['success'] if row.config.physics else None, o['have'])
     return {'metrics': m | body12_metrics(o['coco'], result['gt_coco'], o['have']),
-            'weight': int(o['have'].sum()), 'wall': o['wall'], 'frames': len(o['have'])}
+            'weight': int(o['have'].sum()), 'wall': o['wall'], 'frames': len(o['have']),
+            'fallbacks': o.get('fallbacks', 0)}
 
 
 def _aggregate(figures: list[dict]) -> dict:
@@ -348,7 +350,9 @@ def _aggregate(figures: list[dict]) -> dict:
         ok = np.isfinite(vals) & (w > 0)
         agg[k] = float(np.average(vals[ok], weights=w[ok])) if ok.any() else float('nan')
     agg.update({'frames': total, 'frames_with_pose': int(w.sum()), 'frames_without_pose': total - int(w.sum()),
-                'fps': float(total / wall) if wall > 0 else float('nan')})
+                'fps': float(total / wall) if wall > 0 else float('nan'),
+                # frames the tracker committed from the encoder mean's window (EstimatorConfig.fallback)
+                'fallback_frames': int(sum(f['fallbacks'] for f in figures))})
     return agg
 
 

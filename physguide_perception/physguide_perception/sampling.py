@@ -77,13 +77,17 @@ class TrackOutcome:
     success: np.ndarray       #: (N,) bool
     contacts: list = field(default_factory=list)  #: (N,) per-frame contact lists (backend-specific)
     reasons: list = field(default_factory=list)
+    fallback: bool = False    #: the frames are the fallback reference's (``simulate(..., fallback=)``)
 
 
 class TrackerBackend(Protocol):
-    def simulate(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None) -> TrackOutcome:
+    def simulate(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None,
+                 fallback: np.ndarray | None = None) -> TrackOutcome:
         """Simulate (N, nq) world qpos of the frames stamped ``stamps`` from the committed
         state; commit (and publish) the first ``commit``. ``frames``: simulate (and return) only
-        the first ``frames`` (the later ones shape the reference's velocities; default all N)."""
+        the first ``frames`` (the later ones shape the reference's velocities; default all N).
+        ``fallback``: (N, nq) committed instead where a committed frame of ``qpos`` fails and it
+        tracks them all (:meth:`physguide_physics.tracker.Tracker.simulate`)."""
     def reset(self) -> None: ...
 
     # optional: ``simulate_async(...)`` with simulate's arguments returns a :class:`PendingTrack`
@@ -105,9 +109,9 @@ class LocalTracker:
         self.tracker = tracker
 
     def simulate(self, qpos: np.ndarray, commit: int, stamps: list | None = None,
-                 frames: int | None = None) -> TrackOutcome:
-        res = self.tracker.simulate(qpos, commit=commit, frames=frames)
-        return TrackOutcome(res.qpos, res.success, res.contacts, res.reasons)
+                 frames: int | None = None, fallback: np.ndarray | None = None) -> TrackOutcome:
+        res = self.tracker.simulate(qpos, commit=commit, frames=frames, fallback=fallback)
+        return TrackOutcome(res.qpos, res.success, res.contacts, res.reasons, res.fallback)
 
     def reset(self) -> None:
         self.tracker.reset()
@@ -179,15 +183,17 @@ def _denoise(models: MotionModels, x_in: np.ndarray, t: int, cond: np.ndarray, m
 
 def guided_sample(models: MotionModels, window: WindowInput, camera: Camera, codec: MotionCodec,
                   kinematics: Kinematics, cfg: SamplerConfig, rng: np.random.Generator,
-                  track=None) -> np.ndarray:
+                  track=None, prior: list | None = None) -> np.ndarray:
     """Denoised motion (H, D), denormalized, of one window.
 
     ``track(qpos (H, nq)) -> TrackOutcome`` re-simulates the window (needed when
-    ``cfg.guided > 0``).
+    ``cfg.guided > 0``). ``prior``: a list that gets the encoder's mean (H, D), denormalized.
     """
     if cfg.guided > cfg.steps:
         raise ValueError(f'guided steps ({cfg.guided}) cannot exceed steps ({cfg.steps})')
     mu, sigma = _encode(models, window, cfg.mirror != 'none')
+    if prior is not None:
+        prior.append(models.denormalize(mu))
     x = mu + sigma * rng.standard_normal(mu.shape) if cfg.sample else mu
     if cfg.steps == 0:
         return models.denormalize(x)
@@ -248,6 +254,9 @@ class EstimatorConfig:
     ground_band: float = 0.1  #: then put each final frame whose lowest point is within this height (m) of the
                               #: floor onto it, the frames above it moved as their neighbours
                               #: (:func:`.grounding.ground_frames`; 0: off; 0.1 chosen on validation)
+    fallback: bool = False    #: send each commit with the encoder mean's window as the tracker's fallback: where a
+                              #: committed frame of the denoised window fails and the mean's tracks every one,
+                              #: the tracker commits that instead (:meth:`~physguide_physics.tracker.Tracker.simulate`)
     root_fit: bool = False    #: move each final pose across the floor to where it projects best onto its
                               #: detections (:func:`.fusion.fit_root_to_keypoints`), before smoothing
 
@@ -300,6 +309,7 @@ class SlidingWindowEstimator:
         self.camera = camera
         self.seed = seed
         self.rng = np.random.default_rng(seed)
+        self.fallbacks = 0                  # frames committed from the encoder mean's window (``cfg.fallback``)
         self._ready: list[FinalFrame] = []  # final frames not yet handed out (a commit resolved meanwhile)
         self._reset_buffers()
 
@@ -412,6 +422,12 @@ class SlidingWindowEstimator:
 
     def _finish_commit(self, rec: dict, res: TrackOutcome | None) -> None:
         """Final frames of a commit from its simulation (``res``; None: the kinematic poses)."""
+        if res is not None and res.fallback:
+            # the tracker committed the encoder mean's window: its poses are the frames' kinematic
+            # ones, in the history the next windows join too (the same arrays)
+            self.fallbacks += len(rec['stamps'])
+            for qk, qf in zip(rec['kin'], rec['fallback']):
+                qk[...] = qf
         for k, (stamp, qk, detected) in enumerate(zip(rec['stamps'], rec['kin'], rec['detected'])):
             if res is None:
                 q, ok, contacts = qk, True, []
@@ -472,32 +488,43 @@ class SlidingWindowEstimator:
                 return TrackOutcome(np.concatenate([history, res.qpos]),
                                     np.concatenate([np.ones(first_open, bool), res.success]))
             return res
+        prior = []
         xd = guided_sample(self.models, WindowInput(feats, kp_norm, lm), self.camera, self.codec, self.kinematics,
-                           c.sampler, self.rng, track if c.physics else None)
-        decoded = self.codec.decode(xd, self.camera)
-        if lm is not None:          # the detector's 3D blended into the frames still open
-            decoded[first_open:] = self.fusion(decoded[first_open:], lm[first_open:], self.camera)
-        if c.root_fit:
-            decoded[first_open:] = fit_root_to_keypoints(decoded[first_open:], kp_norm[first_open:], self.camera,
-                                                         self.kinematics, min_keypoints=c.min_keypoints)
-        decoded = ground(decoded)
-        kin = joined(decoded)
-        if self.stance_feet is not None:       # standing judged over the whole window, history included
-            kin = self.stance_feet(kin, NETWORK_RATE_HZ, c.level_feet, slice(first_open, None))
-        if c.ground_band > 0:                  # the open frames; the committed ones were put down before
-            _, _, lowest = self.kinematics(kin, lowest=True)
-            kin[first_open:] = ground_frames(kin, lowest, c.ground_band)[first_open:]
-        kin = kin[first_open:]
+                           c.sampler, self.rng, track if c.physics else None, prior=prior)
+
+        def final(xd):
+            """The window's open frames, as they are tracked, from its decoded motion."""
+            decoded = self.codec.decode(xd, self.camera)
+            if lm is not None:          # the detector's 3D blended into the frames still open
+                decoded[first_open:] = self.fusion(decoded[first_open:], lm[first_open:], self.camera)
+            if c.root_fit:
+                decoded[first_open:] = fit_root_to_keypoints(decoded[first_open:], kp_norm[first_open:], self.camera,
+                                                             self.kinematics, min_keypoints=c.min_keypoints)
+            decoded = ground(decoded)
+            kin = joined(decoded)
+            if self.stance_feet is not None:       # standing judged over the whole window, history included
+                kin = self.stance_feet(kin, NETWORK_RATE_HZ, c.level_feet, slice(first_open, None))
+            if c.ground_band > 0:                  # the open frames; the committed ones were put down before
+                _, _, lowest = self.kinematics(kin, lowest=True)
+                kin[first_open:] = ground_frames(kin, lowest, c.ground_band)[first_open:]
+            return kin[first_open:]
+        other = None
+        if c.physics and c.fallback and c.sampler.steps > 0:
+            self._resolve_inflight()           # the history the fallback's window joins is final
+            other = final(prior[0])
+        kin = final(xd)
         rec = {'stamps': list(stamps[:commit]), 'kin': [kin[k] for k in range(commit)],
-               'detected': [bool(feats[first_open + k, VALID] > 0) for k in range(commit)]}
+               'detected': [bool(feats[first_open + k, VALID] > 0) for k in range(commit)],
+               'fallback': None if other is None else other[:commit]}
+        fb = {} if other is None else {'fallback': other}
         self._resolve_inflight()            # the commits' frames come out in order
         if not c.physics:
             self._finish_commit(rec, None)
         elif wait or not hasattr(self.tracker, 'simulate_async'):
             # only the committed frames are simulated; the open ones shape their reference's rates
-            self._finish_commit(rec, self.tracker.simulate(kin, commit, stamps, frames=commit))
+            self._finish_commit(rec, self.tracker.simulate(kin, commit, stamps, frames=commit, **fb))
         else:
-            self._inflight = (self.tracker.simulate_async(kin, commit, stamps, frames=commit), rec)
+            self._inflight = (self.tracker.simulate_async(kin, commit, stamps, frames=commit, **fb), rec)
             if self._inflight[0].done():
                 self._resolve_inflight()
         self._committed_kin += rec['kin']

@@ -161,7 +161,7 @@ class ServiceTracker:
     def _call(self, client, req):
         return self._wait(client, *self._send(client, req))
 
-    def _request(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None):
+    def _request(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None, fallback=None):
         req = TrackMotion.Request()
         req.frame_stamps = list(stamps)
         req.qpos_names = self.names
@@ -170,6 +170,8 @@ class ServiceTracker:
         req.simulate_frames = int(frames or 0)
         req.frame_id = self.frame_id
         req.motion_only = not commit          # a guided step needs the motion alone
+        if fallback is not None:
+            req.fallback_qpos = doubles(fallback)
         return req
 
     @staticmethod
@@ -177,15 +179,17 @@ class ServiceTracker:
         if not resp.accepted:
             raise RuntimeError(f'track_motion rejected the window: {resp.message}')
         return TrackOutcome(np.asarray(resp.tracked_qpos).reshape(n, -1), np.asarray(resp.success, bool),
-                            list(resp.contacts))
+                            list(resp.contacts), fallback=bool(resp.fallback))
 
-    def simulate(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None) -> TrackOutcome:
-        resp = self._call(self.client, self._request(qpos, commit, stamps, frames))
+    def simulate(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None,
+                 fallback: np.ndarray | None = None) -> TrackOutcome:
+        resp = self._call(self.client, self._request(qpos, commit, stamps, frames, fallback))
         return self._outcome(resp, int(frames or len(stamps)))
 
-    def simulate_async(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None):
+    def simulate_async(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None,
+                       fallback: np.ndarray | None = None):
         # a commit's answer wakes the worker (a guided step's is waited for)
-        fut, done = self._send(self.client, self._request(qpos, commit, stamps, frames),
+        fut, done = self._send(self.client, self._request(qpos, commit, stamps, frames, fallback),
                                self.notify if commit else None)
         return _ServiceCall(self, fut, done, int(frames or len(stamps)))
 
@@ -240,6 +244,10 @@ class MotionEstimatorNode(CheckedParameters, Node):
             **ro))
         d('physics', e.physics, ParameterDescriptor(description='commit through the tracker (false: kinematic '
                                                                 'output only, no joint_states)', **ro))
+        d('fallback', e.fallback, ParameterDescriptor(
+            description='send each commit with the encoder mean\'s window as the tracker\'s fallback: where a '
+                        'committed frame of the denoised window fails and the mean\'s tracks every one, the tracker '
+                        'commits that instead (steps > 0 with physics only)', **ro))
         d('max_gap', e.max_gap, ParameterDescriptor(description='frames without a detection before the '
                                                                 'person counts as gone', **ro))
         d('seed', 0, ParameterDescriptor(description='seed of the encoder sampling', **ro))
@@ -336,6 +344,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
         self.models = MotionModels(gp('models') or DEFAULT_MODELS)
         self.cfg = EstimatorConfig(window=int(gp('window')), stride=int(gp('stride')),
                                    lookahead=int(gp('lookahead')), physics=bool(gp('physics')),
+                                   fallback=bool(gp('fallback')),
                                    max_gap=int(gp('max_gap')), smooth=float(gp('smooth')),
                                    smooth_root=float(gp('smooth_root')),
                                    min_frames=int(gp('min_frames')), min_keypoints=int(gp('min_keypoints')),
