@@ -73,8 +73,8 @@ class StanceFeet:
 
     def __init__(self, model, max_height: float = 0.03, max_speed: float = 0.25):
         import mujoco
-        from physguide_physics.humanoid import geoms_lowest_z
-        self._mj, self._lowest = mujoco, geoms_lowest_z
+        from physguide_physics.humanoid import LowestPoint
+        self._mj = mujoco
         self.model, self.data = model, mujoco.MjData(model)
         self.max_height, self.max_speed = float(max_height), float(max_speed)
         name = lambda kind, n: mujoco.mj_name2id(model, kind, n)  # noqa: E731
@@ -85,7 +85,7 @@ class StanceFeet:
                               'pitch': int(model.jnt_qposadr[name(J, f'{side}_ankle_y')]),
                               'pitch_range': model.jnt_range[name(J, f'{side}_ankle_y')].copy(),
                               'toe': int(model.jnt_qposadr[name(J, f'{side}_foot_y')]),
-                              'geoms': np.array([name(G, f'{side}_ankle_geom'), name(G, f'{side}_foot_geom')])})
+                              'lowest': LowestPoint(model, [name(G, f'{side}_ankle_geom'), name(G, f'{side}_foot_geom')])})
 
     def _pitch(self, q: np.ndarray, foot: dict) -> float:
         """The sole's pitch (rad, toes down positive) and, as a side effect, the kinematics of q."""
@@ -101,7 +101,7 @@ class StanceFeet:
             self.data.qpos[:] = qpos[f]
             self._mj.mj_kinematics(self.model, self.data)
             for k, foot in enumerate(self.feet):
-                low[f, k] = self._lowest(self.model, self.data, foot['geoms'])
+                low[f, k] = foot['lowest'](self.data)
                 pos[f, k] = self.data.xpos[foot['ankle']][:2]
         speed = (np.linalg.norm(np.gradient(pos, axis=0), axis=-1) * fps if n > 1
                  else np.zeros((n, 2)))

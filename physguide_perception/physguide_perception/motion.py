@@ -254,16 +254,15 @@ class Kinematics:
 
     def __init__(self, model):
         import mujoco
-        from physguide_physics.humanoid import geoms_lowest_z
+        from physguide_physics.humanoid import LowestPoint
         self._mj = mujoco
-        self._lowest_z = geoms_lowest_z
         self.model = model.model() if isinstance(model, Humanoid) else model
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.joint_sites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f'site_{j}') for j in JOINTS]
         self.coco_sites = coco17_site_ids(m)
         floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, 'floor')
-        self._geoms = np.array([g for g in range(m.ngeom) if g != floor])
+        self._lowest_z = LowestPoint(m, [g for g in range(m.ngeom) if g != floor])
 
     def __call__(self, qpos: np.ndarray, lowest: bool = False):
         """(N, nq) -> joints (N, 24, 3), coco (N, 17, 3)[, lowest z (N,)]."""
@@ -276,7 +275,7 @@ class Kinematics:
             joints[f] = d.site_xpos[self.joint_sites]
             coco[f] = d.site_xpos[self.coco_sites]
             if lowest:
-                low[f] = self._lowest_z(m, d, self._geoms)
+                low[f] = self._lowest_z(d)
         return (joints, coco, low) if lowest else (joints, coco)
 
 

@@ -179,21 +179,32 @@ def geom_lowest_z(model, data, geom: int) -> float:
     return z - float(size[0])
 
 
+class LowestPoint:
+    """Lowest z over a fixed set of box, capsule and sphere geoms, in the current kinematics of a
+    ``data``: :func:`geom_lowest_z` for all of them at once, their shapes read once (a call is a
+    few array operations: the estimator and the tracker ask every frame)."""
+
+    def __init__(self, model, geoms: np.ndarray):
+        import mujoco
+        self.geoms = np.asarray(geoms, dtype=int)
+        kind, size = model.geom_type[self.geoms], model.geom_size[self.geoms]
+        box, cap = kind == mujoco.mjtGeom.mjGEOM_BOX, kind == mujoco.mjtGeom.mjGEOM_CAPSULE
+        # below its centre a geom reaches |third row of its rotation| . extent, then its radius
+        self.extent = np.zeros((len(self.geoms), 3))
+        self.extent[box] = size[box]
+        self.extent[cap, 2] = size[cap, 1]
+        self.radius = np.where(box, 0.0, size[:, 0])
+
+    def __call__(self, data) -> float:
+        r2 = np.abs(data.geom_xmat[self.geoms, 6:9])
+        reach = (r2 * self.extent).sum(axis=1)
+        return float((data.geom_xpos[self.geoms, 2] - reach - self.radius).min())
+
+
 def geoms_lowest_z(model, data, geoms: np.ndarray) -> float:
     """Lowest z over the box, capsule and sphere ``geoms`` (indices) in the current kinematics of
-    ``data``: :func:`geom_lowest_z` for all of them at once."""
-    import mujoco
-    geoms = np.asarray(geoms)
-    r2 = np.abs(data.geom_xmat[geoms][:, 6:9])          # the rotation's third row, per geom
-    size = model.geom_size[geoms]
-    kind = model.geom_type[geoms]
-    z = data.geom_xpos[geoms][:, 2]
-    low = z - size[:, 0]                                  # spheres
-    cap = kind == mujoco.mjtGeom.mjGEOM_CAPSULE
-    low[cap] = z[cap] - r2[cap, 2] * size[cap, 1] - size[cap, 0]
-    for i in np.flatnonzero(kind == mujoco.mjtGeom.mjGEOM_BOX):   # few (the feet): geom_lowest_z's product
-        low[i] = z[i] - r2[i] @ size[i]
-    return float(low.min())
+    ``data`` (:class:`LowestPoint`, for a set of geoms asked about once)."""
+    return LowestPoint(model, geoms)(data)
 
 
 def _left(name: str) -> str:

@@ -229,7 +229,7 @@ def test_keypoint_sites_sit_where_detectors_put_the_keypoints():
 
 def test_the_lowest_point_of_all_geoms_at_once_is_the_lowest_of_each():
     import mujoco
-    from physguide_physics.humanoid import geom_lowest_z, geoms_lowest_z
+    from physguide_physics.humanoid import LowestPoint, geom_lowest_z, geoms_lowest_z
     hum = build_humanoid(BodyDims.standard(1.7))
     m = hum.model()
     d = mujoco.MjData(m)
@@ -238,6 +238,8 @@ def test_the_lowest_point_of_all_geoms_at_once_is_the_lowest_of_each():
     kinds = set(int(k) for k in m.geom_type[geoms])
     assert {int(mujoco.mjtGeom.mjGEOM_BOX), int(mujoco.mjtGeom.mjGEOM_CAPSULE)} <= kinds
     rng = np.random.default_rng(0)
+    lowest = LowestPoint(m, geoms)
+    feet = LowestPoint(m, geoms[m.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_BOX])
     for _ in range(200):                     # random poses, tumbled and lifted
         d.qpos[:] = hum.rest_qpos()
         d.qpos[7:] += 0.8 * rng.standard_normal(m.nq - 7)
@@ -245,4 +247,6 @@ def test_the_lowest_point_of_all_geoms_at_once_is_the_lowest_of_each():
         d.qpos[3:7] = q / np.linalg.norm(q)
         d.qpos[2] = rng.uniform(0.0, 2.0)
         mujoco.mj_kinematics(m, d)
-        assert geoms_lowest_z(m, d, geoms) == min(geom_lowest_z(m, d, g) for g in geoms)
+        each = {g: geom_lowest_z(m, d, g) for g in geoms}
+        assert geoms_lowest_z(m, d, geoms) == lowest(d) == min(each.values())
+        assert feet(d) == min(each[g] for g in feet.geoms)
