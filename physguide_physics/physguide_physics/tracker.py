@@ -43,7 +43,7 @@ import math
 
 import numpy as np
 
-from .humanoid import CONTACT_BODIES, Humanoid, geoms_lowest_z
+from .humanoid import CONTACT_BODIES, Humanoid, LowestPoint
 from .skeleton import JOINTS
 
 G = 9.81
@@ -193,6 +193,7 @@ class Tracker:
                             for b in ('left_ankle', 'right_ankle', 'left_foot', 'right_foot')]
         self.floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, 'floor')
         self._body_geoms = np.array([g for g in range(m.ngeom) if g != self.floor])
+        self._lowest = LowestPoint(m, self._body_geoms)      # the reference model's geoms are the same
         self.friction = float(m.geom_friction[self.floor][0])
         self.torque_limit = np.asarray(humanoid.ctrl_limit)
         self.kv = self._tune_servos()
@@ -225,8 +226,10 @@ class Tracker:
                                  joints=joints, actuators=[act_of[j] for j in joints])
             ref_bodies = {mujoco.mj_name2id(self.ref_model, mujoco.mjtObj.mjOBJ_BODY, f'{side}_{b}')
                           for b in ('ankle', 'foot')}
-            self._feet[k]['ref_geoms'] = np.array([g for g in range(self.ref_model.ngeom)
-                                                   if self.ref_model.geom_bodyid[g] in ref_bodies])
+            self._feet[k]['ref_lowest'] = LowestPoint(self.ref_model, [g for g in range(self.ref_model.ngeom)
+                                                                       if self.ref_model.geom_bodyid[g] in ref_bodies])
+        # the guard on the reference sole's tilt, arccos of its z axis' up component, compared as that cosine
+        self._min_up = np.cos(config.stance_foot_tilt) if config.stance_foot_tilt < np.pi else -np.inf
         self._quat = np.zeros(4)
         self._rotvec = np.zeros(3)
 
@@ -269,14 +272,14 @@ class Tracker:
 
     def _lowest_point(self) -> float:
         """Lowest z over the character's geoms (boxes, capsules, spheres)."""
-        return geoms_lowest_z(self.model, self.data, self._body_geoms)
+        return self._lowest(self.data)
 
     def _lowest_of(self, qpos: np.ndarray) -> float:
         """Lowest z of the character's geoms at ``qpos`` (kinematics only; the simulation is left alone)."""
         rd = self.ref_data
         rd.qpos[:] = qpos
         self._mj.mj_kinematics(self.ref_model, rd)
-        return geoms_lowest_z(self.ref_model, rd, self._body_geoms)
+        return self._lowest(rd)
 
     def reset(self) -> None:
         """Forget the committed state: the next :meth:`simulate` starts at its first valid frame."""
@@ -418,16 +421,13 @@ class Tracker:
         mj, d, cfg = self._mj, self.data, self.config
         out[:] = 0.0
         touching = set(self._floor_contacts()[1].tolist())
-        # the sole's tilt is arccos of the foot's z axis' up component: compared as that cosine
-        min_up = np.cos(cfg.stance_foot_tilt) if cfg.stance_foot_tilt < np.pi else -np.inf
         for foot in self._feet:
             if not foot['bodies'] & touching:
                 continue
             b = foot['body']
             # only where the reference stands on a near-level sole: turning a foot toward a heel
             # strike or a push-off lifts the body off the floor
-            if (ref_data.xmat[b][8] < min_up
-                    or geoms_lowest_z(self.ref_model, ref_data, foot['ref_geoms']) > cfg.stance_foot_height):
+            if ref_data.xmat[b][8] < self._min_up or foot['ref_lowest'](ref_data) > cfg.stance_foot_height:
                 continue
             err = ref_data.xmat[b].reshape(3, 3) @ d.xmat[b].reshape(3, 3).T
             mj.mju_mat2Quat(self._quat, err.ravel())
