@@ -91,3 +91,8 @@ def test_the_mirror_parameter_reaches_the_estimator():
     assert _with_parameter('motion_estimator', 'mirror', 'encoder', lambda n: n.cfg.sampler.mirror) == 'encoder'
     with pytest.raises(ValueError, match='mirror must be one of'):
         _with_parameter('motion_estimator', 'mirror', 'both', lambda n: n.cfg.sampler.mirror)
+
+
+def test_the_fallback_parameter_reaches_the_estimator():
+    assert _with_parameter('motion_estimator', 'fallback', False, lambda n: n.cfg.fallback) is False
+    assert _declared('motion_estimator')['fallback'] is True          # on by default

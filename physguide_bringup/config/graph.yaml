@@ -41,6 +41,7 @@ motion_estimator:
     gradient: true          # reprojection gradient in the denoiser's condition
     mirror: all             # average the networks over each window's mirror image: all, encoder or none
     physics: true           # false: kinematic output only (motion/kinematic), no tracking
+    fallback: true          # commit the encoder mean's window where the denoised one fails and it does not
     max_gap: 15             # frames without a detection before the person counts as gone
     min_keypoints: 8        # keypoints a detection needs to count (fewer: treated as missing)
     seed: 0

@@ -254,9 +254,10 @@ class EstimatorConfig:
     ground_band: float = 0.1  #: then put each final frame whose lowest point is within this height (m) of the
                               #: floor onto it, the frames above it moved as their neighbours
                               #: (:func:`.grounding.ground_frames`; 0: off; 0.1 chosen on validation)
-    fallback: bool = False    #: send each commit with the encoder mean's window as the tracker's fallback: where a
+    fallback: bool = True     #: send each commit with the encoder mean's window as the tracker's fallback: where a
                               #: committed frame of the denoised window fails and the mean's tracks every one,
-                              #: the tracker commits that instead (:meth:`~physguide_physics.tracker.Tracker.simulate`)
+                              #: the tracker commits that instead (:meth:`~physguide_physics.tracker.Tracker.simulate`;
+                              #: chosen on validation, see the README; rows without denoising steps: no effect)
     root_fit: bool = False    #: move each final pose across the floor to where it projects best onto its
                               #: detections (:func:`.fusion.fit_root_to_keypoints`), before smoothing
 

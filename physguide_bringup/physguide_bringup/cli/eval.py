@@ -31,8 +31,8 @@ def cmd_eval(args) -> int:
             base = replace(base, level_feet=args.level_feet)
         if args.ground_band is not None:
             base = replace(base, ground_band=args.ground_band)
-        if args.fallback:
-            base = replace(base, fallback=True)
+        if args.no_fallback:
+            base = replace(base, fallback=False)
         if args.mirror is not None:
             base = replace(base, sampler=replace(base.sampler, mirror=args.mirror))
         if args.landmark_weight is not None:
@@ -162,10 +162,11 @@ def add_arguments(sub) -> None:
     ev.add_argument('--ground-band', type=float,
                     help='then put each final frame whose lowest point is within this height (m) of the floor '
                          'onto it, frames above it moved as their neighbours (0: off; default 0.1; the node\'s ground_band)')
-    ev.add_argument('--fallback', action='store_true',
-                    help='the rows that denoise send each commit with the encoder mean\'s window as the tracker\'s '
-                         'fallback: where a committed frame of the denoised window fails and the mean\'s tracks '
-                         'every one, the tracker commits that instead (the node\'s fallback; default off)')
+    ev.add_argument('--no-fallback', action='store_true',
+                    help='the rows that denoise commit their denoised windows alone, without the encoder mean\'s '
+                         'window as the tracker\'s fallback (by default, where a committed frame of the denoised '
+                         'window fails and the mean\'s tracks every one, the tracker commits that instead; the '
+                         'node\'s fallback false)')
     ev.add_argument('--stance-foot', type=float,
                     help='the tracker\'s ankle strategy in every row: share (0..2) of the world pitch and roll '
                          'between the simulated and the reference foot added to the ankle servos\' targets of each '
