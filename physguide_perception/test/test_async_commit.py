@@ -31,8 +31,8 @@ class LaterTracker(LocalTracker):
         super().__init__(tracker)
         self.calls: list[LaterCall] = []
 
-    def simulate_async(self, qpos, commit, stamps, frames=None):
-        self.calls.append(LaterCall(self, (qpos, commit, stamps, frames)))
+    def simulate_async(self, qpos, commit, stamps, frames=None, fallback=None):
+        self.calls.append(LaterCall(self, (qpos, commit, stamps, frames, fallback)))
         return self.calls[-1]
 
 
