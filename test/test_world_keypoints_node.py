@@ -1,7 +1,8 @@
 """The detector's 3D keypoints through the real graph (`physguide run`, DDS, MuJoCo): the shipped
 sample walk with a keypoints/world message per frame (synthetic, from its ground truth) is
 estimated with them; with `world_keypoints` false, or without the topic, from 2D alone; 3D
-messages of the wrong length are logged and the frames still get their statuses."""
+messages of the wrong length are logged and the frames still get their statuses. And the
+encoder mean's window as the tracker's fallback, through the tracker node."""
 
 from collections import Counter
 
@@ -59,13 +60,13 @@ def _bag(path, broken=()):
     return len(kps), int(sum(bool(np.isfinite(world[f]).all()) and len(k.x) == 17 for f, (_, k) in enumerate(kps)))
 
 
-def _run(tmp_path, name, bag, world_keypoints=True, play_world=True):
+def _run(tmp_path, name, bag, world_keypoints=True, play_world=True, tracker=None):
     out = tmp_path / f'{name}_out'
     cfg = {'graph': {'name': name, 'stop_when_finished': ['bag_player'], 'drain_s': 2.0,
                      'nodes': [{'name': n, 'executable': n}
                                for n in ('bag_recorder', 'physics_tracker', 'motion_estimator', 'bag_player')]},
            'bag_recorder': {'ros__parameters': {'output': str(out), 'qos_depth': 1000, 'topics': ['motion/status']}},
-           'physics_tracker': {'ros__parameters': {'body': str(SAMPLE_BODY), 'publish_tf': False}},
+           'physics_tracker': {'ros__parameters': {'body': str(SAMPLE_BODY), 'publish_tf': False, **(tracker or {})}},
            'motion_estimator': {'ros__parameters': {'body': str(SAMPLE_BODY), 'world_keypoints': world_keypoints}},
            'bag_player': {'ros__parameters': {
                'bag': str(bag), 'wait_for_subscribers': True,
@@ -80,11 +81,22 @@ def _run(tmp_path, name, bag, world_keypoints=True, play_world=True):
     return res.stderr, Counter(m.reason for _, m in decode_messages(out, ['/motion/status']))
 
 
-def _used(stderr: str) -> int | None:
+def _used(stderr: str, what: str = "frames estimated with the detector's 3D keypoints") -> int | None:
     for line in stderr.splitlines():
-        if "frames estimated with the detector's 3D keypoints" in line:
+        if what in line:
             return int(line.split(']')[1].split()[0])
     return None
+
+
+def test_the_fallback_commits_the_encoder_means_window_through_the_graph(tmp_path):
+    """A tracker stricter than the default (fail_error 0.12 m) fails some of the sample walk's
+    denoised windows; the estimator sends each commit with the encoder mean's window, the tracker
+    node commits it where it tracks, and every frame still has its status."""
+    frames, _ = _bag(tmp_path / 'bag')
+    err, reasons = _run(tmp_path, 'fallback', tmp_path / 'bag', world_keypoints=False, tracker={'fail_error': 0.12})
+    assert sum(reasons.values()) == frames, reasons
+    fell = _used(err, "frames committed from the encoder mean's window")
+    assert fell is not None and fell > 0, err[-3000:]
 
 
 def test_3d_keypoints_are_used_through_the_graph(tmp_path):

@@ -519,6 +519,9 @@ class MotionEstimatorNode(CheckedParameters, Node):
         if self._world_seen is not None:
             print(f'[motion_estimator] {self.world_used} frames estimated with the detector\'s 3D keypoints '
                   '(keypoints/world)', file=sys.stderr, flush=True)
+        if self.estimator is not None and self.cfg.fallback and self.cfg.physics and self.cfg.sampler.steps > 0:
+            print(f'[motion_estimator] {self.estimator.estimator.fallbacks} frames committed from the encoder '
+                  'mean\'s window (fallback: the denoised one failed there)', file=sys.stderr, flush=True)
         return super().destroy_node()
 
     # -- worker ------------------------------------------------------------------------------------
