@@ -85,7 +85,8 @@ class StanceFeet:
                               'pitch': int(model.jnt_qposadr[name(J, f'{side}_ankle_y')]),
                               'pitch_range': model.jnt_range[name(J, f'{side}_ankle_y')].copy(),
                               'toe': int(model.jnt_qposadr[name(J, f'{side}_foot_y')]),
-                              'lowest': LowestPoint(model, [name(G, f'{side}_ankle_geom'), name(G, f'{side}_foot_geom')])})
+                              'lowest': LowestPoint(model, [name(G, f'{side}_ankle_geom'),
+                                                            name(G, f'{side}_foot_geom')])})
 
     def _pitch(self, q: np.ndarray, foot: dict) -> float:
         """The sole's pitch (rad, toes down positive) and, as a side effect, the kinematics of q."""

@@ -20,6 +20,9 @@ stride`` frames are uncommitted (and at least ``min_frames`` of a new track have
 the end), it estimates the last ``window`` frames (fewer at the start of a track) and commits all
 but the newest ``lookahead``. Every
 pushed frame comes out exactly once, as a :class:`FinalFrame` with either a pose or a reason.
+With ``EstimatorConfig.fallback`` (the default) each commit also carries the encoder mean's
+window, put through the same final steps, and the tracker commits it where a committed frame of
+the denoised window fails and the mean's tracks every one.
 """
 
 from __future__ import annotations

@@ -505,12 +505,12 @@ class Tracker:
         a committed frame of ``reference`` fails, ``fallback`` is simulated from the same committed
         state, and if it tracks every committed frame it is committed instead (the result's
         ``fallback`` is then True); otherwise the first simulation stands."""
-        ref = np.asarray(reference)
+        if fallback is not None:
+            ref, fallback = np.asarray(reference), np.asarray(fallback)
+            if fallback.shape != ref.shape:
+                raise ValueError(f'fallback must have the reference\'s shape {ref.shape}, got {fallback.shape}')
         if fallback is None or commit == 0:
             return self._simulate(reference, commit, frames)
-        fallback = np.asarray(fallback)
-        if fallback.shape != ref.shape:
-            raise ValueError(f'fallback must have the reference\'s shape {ref.shape}, got {fallback.shape}')
         before = self._state()
         first = self._simulate(reference, commit, frames)
         if first.success[:commit].all():

@@ -167,8 +167,9 @@ def test_a_fallback_is_not_used_while_the_reference_tracks_or_nothing_is_committ
     assert res.success.all() and not res.fallback
     probe = tr.simulate(_runaway(hum), commit=0, fallback=still)    # a guided step's re-simulation
     assert not probe.fallback and not probe.success.all()
-    with pytest.raises(ValueError, match='fallback must have'):
-        tr.simulate(sway, commit=2, fallback=still[:5])
+    for commit in (0, 2):
+        with pytest.raises(ValueError, match='fallback must have'):
+            tr.simulate(sway, commit=commit, fallback=still[:5])
 
 
 def test_walking_clip_from_the_test_split(mocap_dir):
