@@ -102,6 +102,15 @@ def test_a_bad_denoiser_architecture_is_refused_before_any_work(bad, tmp_path):
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize('command', ['encoder', 'denoiser'])
+def test_a_training_window_under_two_frames_is_refused_before_any_work(command, tmp_path):
+    pytest.importorskip('torch')
+    res = physguide('train', command, '--data', str(tmp_path / 'none'), '--out', str(tmp_path), '--window', '1')
+    assert res.returncode == 2, res.stderr
+    assert 'need --window >= 2 frames (got 1)' in res.stderr
+    assert not any(tmp_path.iterdir())
+
+
 @pytest.mark.parametrize('option, value', [('--stance-foot', '2.5'), ('--stance-foot-tilt', '-0.1'),
                                            ('--stance-foot-height', '1.5')])
 def test_eval_refuses_an_ankle_strategy_setting_outside_the_nodes_range(option, value, tmp_path):

@@ -9,6 +9,19 @@ from physguide_perception.fusion import ORIENTATIONS
 from .common import data_or_error, error, log_skip, write_json
 
 
+def _trained_window(models: str | None) -> int | None:
+    """The window the networks in ``models`` (default: the shipped ones) were trained on, None when
+    their model.json cannot be read (the evaluation then says why)."""
+    import json
+    from pathlib import Path
+
+    from physguide_perception.runtime import DEFAULT_MODELS
+    try:
+        return int(json.loads((Path(models or DEFAULT_MODELS) / 'model.json').read_text())['window'])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def cmd_eval(args) -> int:
     from dataclasses import replace
 
@@ -53,6 +66,10 @@ def cmd_eval(args) -> int:
             tracker = replace(tracker, **{name: value})
     except ValueError as err:
         return error('physguide eval', str(err))
+    trained = _trained_window(args.models)
+    if trained is not None and trained != base.window:
+        print(f'physguide eval: note: --window {base.window} differs from the {trained} frames the networks were '
+              'trained on (their model.json)', file=sys.stderr)
     data = args.data
     if args.mocap:
         from physguide_physics.dataset import build

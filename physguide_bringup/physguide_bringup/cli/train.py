@@ -37,11 +37,13 @@ def cmd_train_encoder(args) -> int:
     if missing is not None:
         return missing
     from physguide_perception.training import EncoderTrainConfig, TrainingError, train_encoder
+    if args.window < 2:
+        return error('physguide train encoder', f'need --window >= 2 frames (got {args.window})', code=2)
     bad = data_or_error(args.data, 'physguide train encoder')
     if bad is not None:
         return bad
     from physguide_physics.synth import camera_sampler
-    cfg = EncoderTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips,
+    cfg = EncoderTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips, window=args.window,
                              window_stride=args.window_stride, windows_per_epoch=args.windows_per_epoch,
                              val_windows=args.val_windows, camera=camera_sampler(args.cameras),
                              landmark_rate=args.landmark_rate, init=args.init or '', lr=args.lr,
@@ -70,6 +72,8 @@ def cmd_train_denoiser(args) -> int:
                      else tuple(int(d) for d in args.dilations.split(',')))
     except ValueError:
         dilations = ()
+    if args.window < 2:
+        return error('physguide train denoiser', f'need --window >= 2 frames (got {args.window})', code=2)
     if width < 8 or not dilations or min(dilations) < 1:
         return error('physguide train denoiser', f'need --width >= 8 and --dilations as positive integers '
                      f'separated by commas (got --width {width} --dilations {args.dilations!r})', code=2)
@@ -78,7 +82,7 @@ def cmd_train_denoiser(args) -> int:
     if bad is not None:
         return bad
     from physguide_physics.synth import camera_sampler
-    cfg = DenoiserTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips,
+    cfg = DenoiserTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips, window=args.window,
                               cache_windows=args.cache_windows, workers=args.workers, val_windows=args.val_windows,
                               camera=camera_sampler(args.cameras), landmark_rate=args.landmark_rate,
                               w_foot_height=args.w_foot_height, w_foot_vel=args.w_foot_vel, mirror=args.mirror)
@@ -175,6 +179,9 @@ def add_arguments(sub) -> None:
                        help='also train on every clip\'s mirror twin (the motion reflected left to right on the '
                        'same body, its contact labels traded: twice the windows; default off: tried on validation, '
                        'no gain with the estimator\'s mirror averaging)')
+        t.add_argument('--window', type=int, default=16,
+                       help='frames per training window, H (default 16; the estimator\'s window should match: '
+                       'the model records it)')
         t.add_argument('--val-windows', type=int, default=n_val,
                        help=f'validation windows, spread over the validation subjects (default {n_val}; 0: all)')
     te.add_argument('--windows-per-epoch', type=int, default=2048,

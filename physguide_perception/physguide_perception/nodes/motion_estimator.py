@@ -426,6 +426,10 @@ class MotionEstimatorNode(CheckedParameters, Node):
         self.get_logger().info(
             f'window {self.cfg.window}, stride {self.cfg.stride}, lookahead {self.cfg.lookahead}, '
             f'T={self.cfg.sampler.steps}, s={self.cfg.sampler.guided}, physics {"on" if self.cfg.physics else "off"}')
+        if self.cfg.window != self.models.window:
+            self.get_logger().warning(
+                f'window {self.cfg.window} differs from the {self.models.window} frames the networks were trained '
+                f'on (model.json): the estimate is usually worse; set window:={self.models.window}')
 
     # -- callbacks (ROS executor threads) ---------------------------------------------------------
     def _on_keypoints_msg(self, msg: Keypoints2D) -> None:
