@@ -13,46 +13,37 @@ def stamp_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def reference_from_request(req, qpos_names: list[str]) -> tuple[np.ndarray | None, str]:
-    """(N, nq) reference in the tracker's qpos order from a TrackMotion request, or (None, why).
-    The request's ``fallback_qpos`` is checked too (:func:`fallback_from_request` reads it)."""
+def reference_from_request(req, qpos_names: list[str]) -> tuple[np.ndarray | None, np.ndarray | None, str]:
+    """A TrackMotion request's references in the tracker's qpos order: (N, nq) ``reference_qpos``,
+    (N, nq) ``fallback_qpos`` (None when it has none) and ''; or (None, None, why)."""
     n = len(req.frame_stamps)
     names = list(req.qpos_names)
     if n == 0:
-        return None, 'frame_stamps is empty'
+        return None, None, 'frame_stamps is empty'
     missing = sorted(set(qpos_names) - set(names))
     if missing:
-        return None, f'qpos_names lacks {len(missing)} of the humanoid\'s coordinates: {", ".join(missing[:6])}'
+        return None, None, f'qpos_names lacks {len(missing)} of the humanoid\'s coordinates: {", ".join(missing[:6])}'
     if len(set(names)) != len(names):
-        return None, 'qpos_names has duplicates'
+        return None, None, 'qpos_names has duplicates'
     values = np.asarray(req.reference_qpos, dtype=np.float64)
     if values.size != n * len(names):
-        return None, (f'reference_qpos has {values.size} values, expected frames x names = '
-                      f'{n} x {len(names)} = {n * len(names)}')
+        return None, None, (f'reference_qpos has {values.size} values, expected frames x names = '
+                            f'{n} x {len(names)} = {n * len(names)}')
     stamps = [stamp_ns(s) for s in req.frame_stamps]
     if any(b <= a for a, b in zip(stamps, stamps[1:])):
-        return None, 'frame_stamps must be strictly increasing'
+        return None, None, 'frame_stamps must be strictly increasing'
     if req.commit_frames > n:
-        return None, f'commit_frames {req.commit_frames} exceeds the {n} frames sent'
+        return None, None, f'commit_frames {req.commit_frames} exceeds the {n} frames sent'
     sim = int(req.simulate_frames)
     if sim and not max(1, req.commit_frames) <= sim <= n:
-        return None, f'simulate_frames {sim} is outside commit_frames..frames sent ({req.commit_frames}..{n})'
-    fallback = getattr(req, 'fallback_qpos', ())
-    if len(fallback) not in (0, values.size):
-        return None, f'fallback_qpos has {len(fallback)} values, expected none or reference_qpos\'s {values.size}'
+        return None, None, f'simulate_frames {sim} is outside commit_frames..frames sent ({req.commit_frames}..{n})'
+    fallback = np.asarray(getattr(req, 'fallback_qpos', ()), dtype=np.float64)
+    if fallback.size not in (0, values.size):
+        return None, None, (f'fallback_qpos has {fallback.size} values, expected none or reference_qpos\'s '
+                            f'{values.size}')
     order = [names.index(q) for q in qpos_names]
-    return values.reshape(n, len(names))[:, order], ''
-
-
-def fallback_from_request(req, qpos_names: list[str]) -> np.ndarray | None:
-    """(N, nq) fallback reference of a TrackMotion request that :func:`reference_from_request`
-    accepted, in the tracker's qpos order; None when it has none."""
-    values = np.asarray(getattr(req, 'fallback_qpos', ()), dtype=np.float64)
-    if values.size == 0:
-        return None
-    names = list(req.qpos_names)
-    order = [names.index(q) for q in qpos_names]
-    return values.reshape(len(req.frame_stamps), len(names))[:, order]
+    ordered = lambda v: v.reshape(n, len(names))[:, order]  # noqa: E731
+    return ordered(values), (ordered(fallback) if fallback.size else None), ''
 
 
 def doubles(values) -> array:

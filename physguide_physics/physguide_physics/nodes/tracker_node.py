@@ -30,7 +30,7 @@ from std_srvs.srv import Trigger
 from physguide_msgs.msg import ContactArray, TrackingStatus
 from physguide_msgs.srv import TrackMotion
 
-from ..conversions import (contact_array, doubles, fallback_from_request, joint_state, reference_from_request,
+from ..conversions import (contact_array, doubles, joint_state, reference_from_request,
                            root_pose, skeleton_markers)
 from ..body import body_to_json, load_body
 from ..humanoid import build_humanoid
@@ -139,7 +139,7 @@ class TrackerNode(CheckedParameters, Node):
 
     def _on_track(self, req, resp):
         names = self.humanoid.qpos_names()
-        ref, why = reference_from_request(req, names)
+        ref, fallback, why = reference_from_request(req, names)
         if ref is None:
             resp.accepted, resp.message = False, why
             self.get_logger().warning(f'track_motion rejected: {why}', throttle_duration_sec=1.0)
@@ -149,7 +149,7 @@ class TrackerNode(CheckedParameters, Node):
             try:
                 res = self.tracker.simulate(ref, commit=int(req.commit_frames),
                                             frames=int(req.simulate_frames) or None,
-                                            fallback=fallback_from_request(req, names))
+                                            fallback=fallback)
             except ValueError as err:          # e.g. a window with no finite frame at all
                 resp.accepted, resp.message = False, str(err)
                 return resp
