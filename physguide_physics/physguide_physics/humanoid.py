@@ -182,7 +182,7 @@ def geom_lowest_z(model, data, geom: int) -> float:
 class LowestPoint:
     """Lowest z over a fixed set of box, capsule and sphere geoms, in the current kinematics of a
     ``data``: :func:`geom_lowest_z` for all of them at once, their shapes read once (a call is a
-    few array operations: the estimator and the tracker ask every frame)."""
+    few array operations: the estimator, the tracker and the retargeter ask every frame)."""
 
     def __init__(self, model, geoms: np.ndarray):
         import mujoco
@@ -199,12 +199,6 @@ class LowestPoint:
         r2 = np.abs(data.geom_xmat[self.geoms, 6:9])
         reach = (r2 * self.extent).sum(axis=1)
         return float((data.geom_xpos[self.geoms, 2] - reach - self.radius).min())
-
-
-def geoms_lowest_z(model, data, geoms: np.ndarray) -> float:
-    """Lowest z over the box, capsule and sphere ``geoms`` (indices) in the current kinematics of
-    ``data`` (:class:`LowestPoint`, for a set of geoms asked about once)."""
-    return LowestPoint(model, geoms)(data)
 
 
 def _left(name: str) -> str:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .humanoid import Humanoid, geoms_lowest_z
+from .humanoid import Humanoid, LowestPoint
 from .rotations import matrix_to_6d
 from .skeleton import JOINTS, PARENTS
 
@@ -73,6 +73,7 @@ class Retargeter:
         self.site_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f'site_{j}') for j in JOINTS]
         self.body_ids = {j: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, j) for j in JOINTS}
         self.foot_geoms = [[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in pair] for pair in FOOT_GEOMS]
+        self._soles = [LowestPoint(m, geoms) for geoms in self.foot_geoms]
         lim = m.jnt_range[1:]                       # hinges (joint 0 is the free root)
         self._lo, self._hi = lim[:, 0], lim[:, 1]
         self._jacp = np.zeros((3, m.nv))
@@ -173,8 +174,8 @@ class Retargeter:
             mj.mj_kinematics(m, d)
             joints[f] = self._site_positions()
             rot6[f] = local_rotations_6d(self, d)
-            for side, geoms in enumerate(self.foot_geoms):
-                soles[f, side] = geoms_lowest_z(m, d, geoms)
+            for side, sole in enumerate(self._soles):
+                soles[f, side] = sole(d)
         return joints, rot6, soles
 
     def kinematics(self, qpos: np.ndarray) -> np.ndarray:

@@ -229,7 +229,7 @@ def test_keypoint_sites_sit_where_detectors_put_the_keypoints():
 
 def test_the_lowest_point_of_all_geoms_at_once_is_the_lowest_of_each():
     import mujoco
-    from physguide_physics.humanoid import LowestPoint, geom_lowest_z, geoms_lowest_z
+    from physguide_physics.humanoid import LowestPoint, geom_lowest_z
     hum = build_humanoid(BodyDims.standard(1.7))
     m = hum.model()
     d = mujoco.MjData(m)
@@ -248,5 +248,5 @@ def test_the_lowest_point_of_all_geoms_at_once_is_the_lowest_of_each():
         d.qpos[2] = rng.uniform(0.0, 2.0)
         mujoco.mj_kinematics(m, d)
         each = {g: geom_lowest_z(m, d, g) for g in geoms}
-        assert geoms_lowest_z(m, d, geoms) == lowest(d) == min(each.values())
+        assert lowest(d) == min(each.values())
         assert feet(d) == min(each[g] for g in feet.geoms)
