@@ -174,7 +174,7 @@ def test_video_bag_played_through_the_detector_node(video, tmp_path):
 graph:
   name: video_replay
   stop_when_finished: [bag_player]
-  drain_s: 1.5
+  drain_s: 3.5                    # longer than Fast DDS's 3 s heartbeat; then while the detector is busy
   nodes:
     - {{name: bag_recorder, executable: bag_recorder}}
     - {{name: keypoint_detector, executable: keypoint_detector, remappings: {{keypoints: detected}}}}
@@ -188,8 +188,9 @@ bag_player:
     bag: {bag}
     topics: [/image, /camera_info]
     wait_for_subscribers: true
-    wait_for_topics: [image]
-    start_delay: 1.0              # the recorder subscribes to the detector's outputs meanwhile
+    wait_for_topics: [image, detected, keypoints/detector_status, keypoints/world]   # the detector subscribes to
+    wait_timeout: 60.0            # its input, the recorder to its outputs (a loaded machine starts them slowly)
+    start_delay: 1.0
 keypoint_detector:
   ros__parameters:
     image_reliable: true

@@ -214,3 +214,55 @@ def test_images_that_never_reach_the_detector_get_a_dropped_status(tmp_path):
     assert dropped and len(dropped) < 40, reasons       # the detector fell behind, and did detect some
     assert {r for r in reasons.values()} <= {'ok', 'dropped'}
     assert 'images never reached the detector' in err
+
+
+def test_the_detector_says_it_is_busy_while_images_are_announced_or_answered(tmp_path):
+    """What a draining graph reads (the node's BusyReport file, written from its own thread): idle at
+    start; busy with one image pending once its camera_info came; busy with none pending just after
+    the image is answered; idle again BUSY_AFTER_IMAGE_S later."""
+    import time
+
+    import rclpy
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import CameraInfo, Image
+    from skimage import data
+
+    from physguide_perception.nodes.keypoint_detector import BUSY_AFTER_IMAGE_S, KeypointDetectorNode
+    from physguide_physics.node_runtime import BusyReport, read_busy
+
+    path = tmp_path / 'detector.busy'
+
+    def reaches(want, timeout):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if read_busy(path) == want:
+                return True
+            time.sleep(0.005)
+        return read_busy(path) == want
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = KeypointDetectorNode(node_name='busy_check', context=context,
+                                parameter_overrides=[Parameter('static_image_mode', value=True)])
+    report = BusyReport(node, str(path)).start(period=0.01)
+    try:
+        assert reaches((False, 0), 2.0)
+        astro = data.astronaut()
+        info = CameraInfo()
+        info.header.stamp.sec = 5
+        info.width, info.height = astro.shape[1], astro.shape[0]
+        node._on_camera_info(info)
+        assert reaches((True, 1), 2.0)
+        img = Image()
+        img.header.stamp.sec = 5
+        img.height, img.width = astro.shape[:2]
+        img.encoding, img.step = 'rgb8', 3 * astro.shape[1]
+        img.data = astro.tobytes()
+        node._on_image(img)
+        assert node.counts == {'ok': 1}
+        assert reaches((True, 0), BUSY_AFTER_IMAGE_S / 2)
+        assert reaches((False, 0), BUSY_AFTER_IMAGE_S + 2.0)
+    finally:
+        report.stop()
+        node.destroy_node()
+        context.try_shutdown()

@@ -113,14 +113,39 @@ BUSY_FILE_ENV = 'PHYSGUIDE_BUSY_FILE'
 class BusyReport:
     """Writes ``<busy 0|1> <pending frames>`` of a node with ``busy()`` (and optionally
     ``pending_frames()``) to the file named by :data:`BUSY_FILE_ENV`, at most every 0.1 s; a
-    process runner reads it to drain until every node's queue is empty."""
+    process runner reads it to drain until every node's queue is empty. :meth:`start` writes it
+    from a thread of its own, so that a node inside a long callback (a detector's first image)
+    still says it is busy."""
 
     def __init__(self, node, path: str | None = None):
         import os
+        import threading
         self.node = node
         self.path = path if path is not None else os.environ.get(BUSY_FILE_ENV, '')
         self._last = 0.0
         self._state = None
+        self._stop = threading.Event()
+        self._thread = None
+
+    def start(self, period: float = 0.1) -> 'BusyReport':
+        """Update the file every ``period`` seconds until :meth:`stop` (nothing without a file)."""
+        import threading
+        if self.path and hasattr(self.node, 'busy') and self._thread is None:
+            def loop():
+                while not self._stop.wait(period):
+                    try:
+                        self.update(force=True)
+                    except Exception:  # noqa: BLE001 - a node being torn down; the runner reads the last state
+                        pass
+            self._thread = threading.Thread(target=loop, name='physguide-busy-report', daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+            self._thread = None
 
     def update(self, force: bool = False) -> None:
         import os
@@ -231,7 +256,7 @@ def run_node(node_cls, args=None, label: str | None = None, **node_kwargs) -> in
             executor = SingleThreadedExecutor()
             executor.add_node(node)
             finished = getattr(node, 'finished', None)
-            report = BusyReport(node)
+            report = BusyReport(node).start()
             try:
                 while rclpy.ok() and not (finished is not None and finished.is_set()):
                     try:
@@ -240,8 +265,8 @@ def run_node(node_cls, args=None, label: str | None = None, **node_kwargs) -> in
                         if rclpy.ok():
                             raise
                         break          # a signal shut the context down between ok() and the wait
-                    report.update()
             finally:
+                report.stop()
                 # a second Ctrl-C (a terminal signals the whole process group, and ros2 launch its
                 # children again) must not cut the teardown short: a recorder finishes its bag here
                 _ignore_stop_signals()

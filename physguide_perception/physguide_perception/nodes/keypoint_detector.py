@@ -18,7 +18,9 @@ inside the mediapipe wheel) and publishes, for every image it receives:
   than rgb8, bgr8, mono8), ``bad_image`` (size, step and data disagree),
   ``detector_error`` or ``dropped`` (below).
 
-So every image yields exactly one keypoints and one status message. An image that never
+So every image yields exactly one keypoints and one status message. The node counts as busy
+(a graph that drains after its input ends waits for it) while it works on an image, for
+``BUSY_AFTER_IMAGE_S`` after one, and while camera_info has announced images it has not had yet. An image that never
 reaches the node (a detector slower than the camera: the image queue keeps only the newest
 ``image_qos_depth``) is accounted for through its camera_info, which comes with every image of a
 ROS camera driver and is kept longer: a camera_info whose image has not arrived by the time a
@@ -53,6 +55,9 @@ from ..detector import (DETECTORS, FOLLOW, DetectorError, ImageError, choose_per
                         find_people, grow_box, make_detector, person_box)
 
 _UNIT = [FloatingPointRange(from_value=0.0, to_value=1.0)]
+
+#: after an image the node stays busy this long: more images may still be queued (a detector behind its camera)
+BUSY_AFTER_IMAGE_S = 1.0
 
 
 class KeypointDetectorNode(CheckedParameters, Node):
@@ -150,6 +155,8 @@ class KeypointDetectorNode(CheckedParameters, Node):
         self._last_box: np.ndarray | None = None      # x0 y0 x1 y1 of the last detection
         self.person_id = 0
         self._info_arrival: dict[int, float] = {}
+        self._in_image = False
+        self._image_done = None           # monotonic time the last image was answered
         self.create_timer(0.5, self._check_late)
         self._last_stamp: int | None = None
         self.counts: dict[str, int] = {}
@@ -171,7 +178,25 @@ class KeypointDetectorNode(CheckedParameters, Node):
                 self.get_logger().info(f'camera_info: keypoints on a {size[0]}x{size[1]} pixel grid')
             self._camera_size = size
 
+    def busy(self) -> bool:
+        """An image in the works or answered within ``BUSY_AFTER_IMAGE_S``, or images announced and not yet here."""
+        done = self._image_done
+        return (self._in_image or bool(self._unmatched)
+                or (done is not None and time.monotonic() - done < BUSY_AFTER_IMAGE_S))
+
+    def pending_frames(self) -> int:
+        """Images without an answer yet: the one in the works and those camera_info announced."""
+        return int(self._in_image) + len(self._unmatched)
+
     def _on_image(self, msg: Image) -> None:
+        self._in_image = True
+        try:
+            self._answer_image(msg)
+        finally:
+            self._in_image = False
+            self._image_done = time.monotonic()
+
+    def _answer_image(self, msg: Image) -> None:
         image_size = (int(msg.width), int(msg.height))
         out_size = self._camera_size or image_size
         stamp = stamp_to_ns(msg.header.stamp)
