@@ -27,19 +27,37 @@ class ModelError(RuntimeError):
     """The model folder is missing, incomplete, of another format or damaged."""
 
 
+def read_model_meta(folder: str | Path = DEFAULT_MODELS) -> dict:
+    """The ``model.json`` of a model folder, checked for its format (the networks are not opened);
+    :class:`ModelError` when it is missing, not JSON or of another format."""
+    meta_path = Path(folder) / 'model.json'
+    if not meta_path.is_file():
+        raise ModelError(f'{meta_path} not found: export models with `physguide train export`')
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ModelError(f'{meta_path}: not valid JSON ({err})') from None
+    if not isinstance(meta, dict) or meta.get('format') != FORMAT:
+        found = meta.get('format') if isinstance(meta, dict) else None
+        raise ModelError(f'{meta_path}: format {found!r}, expected {FORMAT!r}')
+    return meta
+
+
+def trained_window(folder: str | Path = DEFAULT_MODELS) -> int | None:
+    """The window (frames) the networks of ``folder`` were trained on, from its model.json; None
+    when that cannot be read (loading the models then says why)."""
+    try:
+        return int(read_model_meta(folder)['window'])
+    except (ModelError, OSError, KeyError, TypeError, ValueError):
+        return None
+
+
 class MotionModels:
     def __init__(self, folder: str | Path = DEFAULT_MODELS, threads: int = 1):
         import onnxruntime as ort
         folder = Path(folder)
         meta_path = folder / 'model.json'
-        if not meta_path.is_file():
-            raise ModelError(f'{meta_path} not found: export models with `physguide train export`')
-        try:
-            meta = json.loads(meta_path.read_text())
-        except json.JSONDecodeError as err:
-            raise ModelError(f'{meta_path}: not valid JSON ({err})') from None
-        if meta.get('format') != FORMAT:
-            raise ModelError(f'{meta_path}: format {meta.get("format")!r}, expected {FORMAT!r}')
+        meta = read_model_meta(folder)
         for name, sha in meta['files'].items():
             path = folder / name
             if not path.is_file():

@@ -343,3 +343,21 @@ def test_the_foot_losses_count_only_the_truths_stance_feet():
     out = foot_losses(sliding, gt, contacts, up, cfg)
     assert float(out['foot_vel']) == pytest.approx(2500.0 * 0.01 ** 2, rel=1e-4)
     assert float(out['foot_height']) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_model_folder_is_read_or_refused_with_the_reason(tmp_path):
+    """model.json read without opening the networks (the window eval and the node compare against);
+    a missing, damaged or foreign model.json is a ModelError that says which, and MotionModels says the same."""
+    from physguide_perception.runtime import DEFAULT_MODELS, ModelError, MotionModels, read_model_meta, trained_window
+    assert trained_window(DEFAULT_MODELS) == read_model_meta(DEFAULT_MODELS)['window'] == MotionModels().window
+    assert trained_window(tmp_path) is None
+    with pytest.raises(ModelError, match='not found: export models'):
+        MotionModels(tmp_path)
+    (tmp_path / 'model.json').write_text('{"format": ')
+    with pytest.raises(ModelError, match='not valid JSON'):
+        read_model_meta(tmp_path)
+    for text in ('[1, 2]', '{"format": "other", "window": 16}'):
+        (tmp_path / 'model.json').write_text(text)
+        with pytest.raises(ModelError, match='format .* expected'):
+            MotionModels(tmp_path)
+        assert trained_window(tmp_path) is None

@@ -9,19 +9,6 @@ from physguide_perception.fusion import ORIENTATIONS
 from .common import data_or_error, error, log_skip, write_json
 
 
-def _trained_window(models: str | None) -> int | None:
-    """The window the networks in ``models`` (default: the shipped ones) were trained on, None when
-    their model.json cannot be read (the evaluation then says why)."""
-    import json
-    from pathlib import Path
-
-    from physguide_perception.runtime import DEFAULT_MODELS
-    try:
-        return int(json.loads((Path(models or DEFAULT_MODELS) / 'model.json').read_text())['window'])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-
-
 def cmd_eval(args) -> int:
     from dataclasses import replace
 
@@ -66,7 +53,8 @@ def cmd_eval(args) -> int:
             tracker = replace(tracker, **{name: value})
     except ValueError as err:
         return error('physguide eval', str(err))
-    trained = _trained_window(args.models)
+    from physguide_perception.runtime import DEFAULT_MODELS, trained_window
+    trained = trained_window(args.models or DEFAULT_MODELS)
     if trained is not None and trained != base.window:
         print(f'physguide eval: note: --window {base.window} differs from the {trained} frames the networks were '
               'trained on (their model.json)', file=sys.stderr)
