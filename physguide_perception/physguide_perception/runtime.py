@@ -119,6 +119,11 @@ class MotionModels:
 
     def denoise(self, x_t: np.ndarray, t: int, condition: np.ndarray) -> np.ndarray:
         """(H, D) normalized x_t, timestep, (H, C) condition -> predicted normalized x0 (H, D)."""
+        return self.denoise_batch(np.asarray(x_t)[None], t, np.asarray(condition)[None])[0]
+
+    def denoise_batch(self, x_t: np.ndarray, t: int, condition: np.ndarray) -> np.ndarray:
+        """(B, H, D) normalized x_t, one timestep, (B, H, C) conditions -> predicted normalized x0
+        (B, H, D), in one run of the network."""
         if condition.shape[-1] != CONDITION_DIM:
             raise ValueError(f'condition must have {CONDITION_DIM} values per frame, got {condition.shape}')
-        return self.denoise_raw(x_t[None], np.array([float(t)]), condition[None])[0].astype(np.float64)
+        return self.denoise_raw(x_t, np.full(len(x_t), float(t)), condition).astype(np.float64)

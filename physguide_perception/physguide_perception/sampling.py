@@ -174,13 +174,13 @@ def _denoise(models: MotionModels, x_in: np.ndarray, t: int, cond: np.ndarray, m
              cond_mirror: np.ndarray | None = None) -> np.ndarray:
     """The denoiser's x_0 (normalized); with ``mirror`` averaged with its answer on the mirror image
     (``cond_mirror``: the mirror image's condition where the caller has it already)."""
-    x0 = models.denoise(x_in, t, cond)
     if not mirror:
-        return x0
+        return models.denoise(x_in, t, cond)
     if cond_mirror is None:
         cond_mirror = mirror_condition(cond, models.normalize, models.denormalize)
     flip = lambda xn: models.normalize(mirror_motion(models.denormalize(xn)))  # noqa: E731
-    x0_m = models.denoise(flip(x_in), t, cond_mirror)
+    # both in one run of the network (a batch of two: the same answers as two runs, in less time)
+    x0, x0_m = models.denoise_batch(np.stack([x_in, flip(x_in)]), t, np.stack([cond, cond_mirror]))
     return 0.5 * (x0 + flip(x0_m))
 
 

@@ -361,3 +361,18 @@ def test_a_model_folder_is_read_or_refused_with_the_reason(tmp_path):
         with pytest.raises(ModelError, match='format .* expected'):
             MotionModels(tmp_path)
         assert trained_window(tmp_path) is None
+
+
+def test_a_batch_of_windows_is_denoised_as_each_alone():
+    """The mirror pair goes through the shipped denoiser as one batch of two: the same answers, bit for bit."""
+    from physguide_perception.guidance import CONDITION_DIM
+    from physguide_perception.runtime import MotionModels
+    models, rng = MotionModels(), np.random.default_rng(5)
+    x, cond = rng.normal(size=(2, 16, models.mean.size)), rng.normal(size=(2, 16, CONDITION_DIM))
+    both = models.denoise_batch(x, 300, cond)
+    assert both.shape == x.shape and both.dtype == np.float64
+    for k in range(2):
+        np.testing.assert_array_equal(both[k], models.denoise(x[k], 300, cond[k]))
+    assert not np.array_equal(both[0], both[1])
+    with pytest.raises(ValueError, match='values per frame'):
+        models.denoise_batch(x, 300, cond[..., :-1])

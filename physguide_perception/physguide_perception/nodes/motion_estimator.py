@@ -341,6 +341,7 @@ class MotionEstimatorNode(CheckedParameters, Node):
         from physguide_physics.humanoid import build_humanoid
         from physguide_physics.body import load_body
         self.humanoid = build_humanoid(load_body(gp('body'), float(gp('height')), 0.0))
+        import mujoco  # noqa: F401 - loaded at start (0.2 s here), not while the first frames wait for their estimate
         self.models = MotionModels(gp('models') or DEFAULT_MODELS)
         self.cfg = EstimatorConfig(window=int(gp('window')), stride=int(gp('stride')),
                                    lookahead=int(gp('lookahead')), physics=bool(gp('physics')),
