@@ -268,15 +268,19 @@ class Kinematics:
         """(N, nq) -> joints (N, 24, 3), coco (N, 17, 3)[, lowest z (N,)]."""
         mj, m, d = self._mj, self.model, self.data
         n = len(qpos)
-        joints, coco, low = np.empty((n, len(JOINTS), 3)), np.empty((n, 17, 3)), np.empty(n)
+        joints, coco = np.empty((n, len(JOINTS), 3)), np.empty((n, 17, 3))
+        geoms = self._lowest_z.geoms
+        if lowest:          # the geoms' heights and rotations per frame, their lowest point in one go
+            z, row2 = np.empty((n, len(geoms))), np.empty((n, len(geoms), 3))
         for f in range(n):
             d.qpos[:] = qpos[f]
             mj.mj_kinematics(m, d)
             joints[f] = d.site_xpos[self.joint_sites]
             coco[f] = d.site_xpos[self.coco_sites]
             if lowest:
-                low[f] = self._lowest_z(d)
-        return (joints, coco, low) if lowest else (joints, coco)
+                z[f] = d.geom_xpos[geoms, 2]
+                row2[f] = d.geom_xmat[geoms, 6:9]
+        return (joints, coco, self._lowest_z.of_states(z, row2)) if lowest else (joints, coco)
 
 
 def body_tree(model) -> dict:

@@ -196,9 +196,13 @@ class LowestPoint:
         self.radius = np.where(box, 0.0, size[:, 0])
 
     def __call__(self, data) -> float:
-        r2 = np.abs(data.geom_xmat[self.geoms, 6:9])
-        reach = (r2 * self.extent).sum(axis=1)
-        return float((data.geom_xpos[self.geoms, 2] - reach - self.radius).min())
+        return float(self.of_states(data.geom_xpos[self.geoms, 2], data.geom_xmat[self.geoms, 6:9]))
+
+    def of_states(self, z: np.ndarray, row2: np.ndarray) -> np.ndarray:
+        """The lowest z of states given their geoms' centre heights ``z`` (..., G) and the third
+        rows of their rotations ``row2`` (..., G, 3): many frames in one call, the same values."""
+        reach = (np.abs(row2) * self.extent).sum(axis=-1)
+        return (z - reach - self.radius).min(axis=-1)
 
 
 def _left(name: str) -> str:

@@ -240,6 +240,7 @@ def test_the_lowest_point_of_all_geoms_at_once_is_the_lowest_of_each():
     rng = np.random.default_rng(0)
     lowest = LowestPoint(m, geoms)
     feet = LowestPoint(m, geoms[m.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_BOX])
+    z, row2, one = [], [], []
     for _ in range(200):                     # random poses, tumbled and lifted
         d.qpos[:] = hum.rest_qpos()
         d.qpos[7:] += 0.8 * rng.standard_normal(m.nq - 7)
@@ -250,3 +251,8 @@ def test_the_lowest_point_of_all_geoms_at_once_is_the_lowest_of_each():
         each = {g: geom_lowest_z(m, d, g) for g in geoms}
         assert lowest(d) == min(each.values())
         assert feet(d) == min(each[g] for g in feet.geoms)
+        z.append(d.geom_xpos[geoms, 2].copy())
+        row2.append(d.geom_xmat[geoms, 6:9].copy())
+        one.append(lowest(d))
+    # all the poses in one call: the same values, to the last bit
+    assert lowest.of_states(np.array(z), np.array(row2)).tolist() == one
