@@ -112,17 +112,16 @@ BUSY_FILE_ENV = 'PHYSGUIDE_BUSY_FILE'
 
 class BusyReport:
     """Writes ``<busy 0|1> <pending frames>`` of a node with ``busy()`` (and optionally
-    ``pending_frames()``) to the file named by :data:`BUSY_FILE_ENV`, at most every 0.1 s; a
-    process runner reads it to drain until every node's queue is empty. :meth:`start` writes it
-    from a thread of its own, so that a node inside a long callback (a detector's first image)
-    still says it is busy."""
+    ``pending_frames()``) to the file named by :data:`BUSY_FILE_ENV`, when it changes; a process
+    runner reads it to drain until every node's queue is empty. :meth:`start` updates it from a
+    thread of its own, so that a node inside a long callback (a detector's first image) still says
+    it is busy."""
 
     def __init__(self, node, path: str | None = None):
         import os
         import threading
         self.node = node
         self.path = path if path is not None else os.environ.get(BUSY_FILE_ENV, '')
-        self._last = 0.0
         self._state = None
         self._stop = threading.Event()
         self._thread = None
@@ -134,7 +133,7 @@ class BusyReport:
             def loop():
                 while not self._stop.wait(period):
                     try:
-                        self.update(force=True)
+                        self.update()
                     except Exception:  # noqa: BLE001 - a node being torn down; the runner reads the last state
                         pass
             self._thread = threading.Thread(target=loop, name='physguide-busy-report', daemon=True)
@@ -147,15 +146,11 @@ class BusyReport:
             self._thread.join(timeout=1.0)
             self._thread = None
 
-    def update(self, force: bool = False) -> None:
+    def update(self) -> None:
+        """Write the node's state now, if it changed."""
         import os
-        import time
         if not self.path or not hasattr(self.node, 'busy'):
             return
-        now = time.monotonic()
-        if not force and now - self._last < 0.1:
-            return
-        self._last = now
         pending = getattr(self.node, 'pending_frames', lambda: 0)()
         state = f'{int(bool(self.node.busy()))} {int(pending)}\n'
         if state == self._state:
