@@ -60,8 +60,11 @@ run.qpos_names = req.qpos_names
 away = np.tile(hum.rest_qpos(), (6, 1))
 away[:, 1] += np.arange(6) * 8.0 / 30.0
 run.reference_qpos = away.ravel().tolist()
-run.fallback_qpos = np.tile(hum.rest_qpos(), (6, 1)).ravel().tolist()   # ... and standing as its fallback
 run.commit_frames = 3
+run.tentative = True                          # tentative, no fallback: commits nothing, publishes nothing
+declined = call(run)
+run.tentative = False
+run.fallback_qpos = np.tile(hum.rest_qpos(), (6, 1)).ravel().tolist()   # ... and standing as its fallback
 fell = call(run)
 run.fallback_qpos = run.fallback_qpos[:7]
 fell_bad = call(run)
@@ -83,6 +86,8 @@ print(json.dumps({
     'status': [m.reason for m in got['tracking_status']], 'contact_msgs': len(got['contacts']),
     'finite': bool(np.all(np.isfinite(ok.tracked_qpos))),
     'fallback': [fell.accepted, fell.fallback, list(fell.success), ok.fallback],
+    'tentative': [declined.accepted, declined.committed, declined.fallback, all(declined.success[:3]),
+                  ok.committed, fell.committed],
     'fallback_bad': [fell_bad.accepted, fell_bad.message],
 }))
 '''
@@ -110,7 +115,10 @@ def test_track_motion_from_another_process(tmp_path):
     # the runaway reference fails; the tracker commits its standing fallback, which tracks every frame
     assert out['fallback'] == [True, True, [True] * 6, False]
     assert not out['fallback_bad'][0] and 'fallback_qpos has 7 values' in out['fallback_bad'][1]
-    # the committed frames, in order (5, then 2 of the partly simulated request, then 3 of the fallback)
+    # sent tentatively first, without the fallback, it failed and was neither committed nor published
+    assert out['tentative'] == [True, False, False, False, True, True]
+    # the committed frames, in order (5, then 2 of the partly simulated request, then 3 of the fallback;
+    # none of the declined tentative commit)
     assert out['js_stamps'] == [i * 33_333_333 for i in range(5)] + [0, 33_333_333] + [0, 33_333_333, 66_666_666]
     assert out['js_names'][0] == 'left_hip_x'
     assert out['status'] == ['ok'] * 10 and out['contact_msgs'] == 10

@@ -90,8 +90,9 @@ def _used(stderr: str, what: str = "frames estimated with the detector's 3D keyp
 
 def test_the_fallback_commits_the_encoder_means_window_through_the_graph(tmp_path):
     """A tracker stricter than the default (fail_error 0.12 m) fails some of the sample walk's
-    denoised windows; the estimator sends each commit with the encoder mean's window, the tracker
-    node commits it where it tracks, and every frame still has its status."""
+    denoised windows; the tracker node declines those tentative commits, the estimator sends them
+    again with the encoder mean's window, the tracker commits it where it tracks, and every frame
+    still has its status."""
     frames, _ = _bag(tmp_path / 'bag')
     err, reasons = _run(tmp_path, 'fallback', tmp_path / 'bag', world_keypoints=False, tracker={'fail_error': 0.12})
     assert sum(reasons.values()) == frames, reasons

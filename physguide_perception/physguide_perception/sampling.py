@@ -20,9 +20,11 @@ stride`` frames are uncommitted (and at least ``min_frames`` of a new track have
 the end), it estimates the last ``window`` frames (fewer at the start of a track) and commits all
 but the newest ``lookahead``. Every
 pushed frame comes out exactly once, as a :class:`FinalFrame` with either a pose or a reason.
-With ``EstimatorConfig.fallback`` (the default) each commit also carries the encoder mean's
-window, put through the same final steps, and the tracker commits it where a committed frame of
-the denoised window fails and the mean's tracks every one.
+With ``EstimatorConfig.fallback`` (the default) the encoder mean's window, put through the same
+final steps, is the commit's fallback: each commit is tentative (the tracker commits it only when
+every committed frame tracks); where one fails, the mean's window is made then and the commit is
+sent again with it, and the tracker commits the mean's where it tracks every committed frame, the
+denoised window's otherwise. The mean's window is thus made for the few commits that need it.
 """
 
 from __future__ import annotations
@@ -81,16 +83,18 @@ class TrackOutcome:
     contacts: list = field(default_factory=list)  #: (N,) per-frame contact lists (backend-specific)
     reasons: list = field(default_factory=list)
     fallback: bool = False    #: the frames are the fallback reference's (``simulate(..., fallback=)``)
+    committed: bool = True    #: False: a ``tentative`` commit that failed committed nothing
 
 
 class TrackerBackend(Protocol):
     def simulate(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None,
-                 fallback: np.ndarray | None = None) -> TrackOutcome:
+                 fallback: np.ndarray | None = None, tentative: bool = False) -> TrackOutcome:
         """Simulate (N, nq) world qpos of the frames stamped ``stamps`` from the committed
         state; commit (and publish) the first ``commit``. ``frames``: simulate (and return) only
         the first ``frames`` (the later ones shape the reference's velocities; default all N).
         ``fallback``: (N, nq) committed instead where a committed frame of ``qpos`` fails and it
-        tracks them all (:meth:`physguide_physics.tracker.Tracker.simulate`)."""
+        tracks them all; ``tentative``: commit nothing unless every committed frame tracks
+        (:meth:`physguide_physics.tracker.Tracker.simulate`)."""
     def reset(self) -> None: ...
 
     # optional: ``simulate_async(...)`` with simulate's arguments returns a :class:`PendingTrack`
@@ -112,9 +116,10 @@ class LocalTracker:
         self.tracker = tracker
 
     def simulate(self, qpos: np.ndarray, commit: int, stamps: list | None = None,
-                 frames: int | None = None, fallback: np.ndarray | None = None) -> TrackOutcome:
-        res = self.tracker.simulate(qpos, commit=commit, frames=frames, fallback=fallback)
-        return TrackOutcome(res.qpos, res.success, res.contacts, res.reasons, res.fallback)
+                 frames: int | None = None, fallback: np.ndarray | None = None,
+                 tentative: bool = False) -> TrackOutcome:
+        res = self.tracker.simulate(qpos, commit=commit, frames=frames, fallback=fallback, tentative=tentative)
+        return TrackOutcome(res.qpos, res.success, res.contacts, res.reasons, res.fallback, res.committed)
 
     def reset(self) -> None:
         self.tracker.reset()
@@ -257,10 +262,11 @@ class EstimatorConfig:
     ground_band: float = 0.1  #: then put each final frame whose lowest point is within this height (m) of the
                               #: floor onto it, the frames above it moved as their neighbours
                               #: (:func:`.grounding.ground_frames`; 0: off; 0.1 chosen on validation)
-    fallback: bool = True     #: send each commit with the encoder mean's window as the tracker's fallback: where a
-                              #: committed frame of the denoised window fails and the mean's tracks every one,
-                              #: the tracker commits that instead (:meth:`~physguide_physics.tracker.Tracker.simulate`;
-                              #: chosen on validation, see the README; rows without denoising steps: no effect)
+    fallback: bool = True     #: the encoder mean's window as each commit's fallback: where a committed frame of
+                              #: the denoised window fails (the tracker declines the tentative commit), the commit
+                              #: goes again with the mean's window, committed if it tracks every frame
+                              #: (:meth:`~physguide_physics.tracker.Tracker.simulate`; chosen on validation, see the
+                              #: README; rows without denoising steps: no effect)
     root_fit: bool = False    #: move each final pose across the floor to where it projects best onto its
                               #: detections (:func:`.fusion.fit_root_to_keypoints`), before smoothing
 
@@ -420,9 +426,19 @@ class SlidingWindowEstimator:
         if self._inflight is None:
             return
         pending, rec = self._inflight
-        res = pending.result()
+        res = self._decided(rec, pending.result())
         self._inflight = None
         self._finish_commit(rec, res)
+
+    def _decided(self, rec: dict, res: TrackOutcome) -> TrackOutcome:
+        """A commit's outcome: a tentative commit that committed nothing (a committed frame failed)
+        is sent again with its fallback, the encoder mean's window, made now; that call commits."""
+        if res.committed:
+            return res
+        other = rec.pop('make_fallback')()
+        commit = len(rec['stamps'])
+        rec['fallback'] = other[:commit]
+        return self.tracker.simulate(rec['sent'], commit, rec['sent_stamps'], frames=commit, fallback=other)
 
     def _finish_commit(self, rec: dict, res: TrackOutcome | None) -> None:
         """Final frames of a commit from its simulation (``res``; None: the kinematic poses)."""
@@ -460,11 +476,14 @@ class SlidingWindowEstimator:
 
         stamps = self._stamps[self._n_committed:]
 
+        camera = self.camera
+        history = []            # the committed frames' kinematic poses the window joins (set below)
+
         def joined(qpos):
             """The window's decoded motion with its committed frames' kinematic poses, smoothed."""
             q = np.array(qpos, dtype=np.float64, copy=True)
             if c.history and first_open:
-                q[:first_open] = self._committed_kin[len(self._committed_kin) - first_open:]
+                q[:first_open] = history
             return smooth_motion(q, c.smooth, c.smooth_root)
 
         detected = feats[:, VALID] > 0
@@ -479,6 +498,9 @@ class SlidingWindowEstimator:
 
         def track(qpos):
             qpos = ground(qpos)
+            if self._inflight is not None and self._inflight[1]['sent'] is not None:
+                # a tentative commit under way is decided first: its fallback would move the state
+                self._resolve_inflight()
             if self._inflight is not None:
                 # sent now, simulated after the commit under way (the backend answers in order);
                 # the tracked history includes that commit
@@ -498,11 +520,11 @@ class SlidingWindowEstimator:
 
         def final(xd):
             """The window's open frames, as they are tracked, from its decoded motion."""
-            decoded = self.codec.decode(xd, self.camera)
+            decoded = self.codec.decode(xd, camera)
             if lm is not None:          # the detector's 3D blended into the frames still open
-                decoded[first_open:] = self.fusion(decoded[first_open:], lm[first_open:], self.camera)
+                decoded[first_open:] = self.fusion(decoded[first_open:], lm[first_open:], camera)
             if c.root_fit:
-                decoded[first_open:] = fit_root_to_keypoints(decoded[first_open:], kp_norm[first_open:], self.camera,
+                decoded[first_open:] = fit_root_to_keypoints(decoded[first_open:], kp_norm[first_open:], camera,
                                                              self.kinematics, min_keypoints=c.min_keypoints)
             decoded = ground(decoded)
             kin = joined(decoded)
@@ -512,23 +534,27 @@ class SlidingWindowEstimator:
                 _, _, lowest = self.kinematics(kin, lowest=True)
                 kin[first_open:] = ground_frames(kin, lowest, c.ground_band)[first_open:]
             return kin[first_open:]
-        other = None
-        if c.physics and c.fallback and c.sampler.steps > 0:
-            self._resolve_inflight()           # the history the fallback's window joins is final
-            other = final(prior[0])
+        tentative = c.physics and c.fallback and c.sampler.steps > 0
+        if tentative:
+            self._resolve_inflight()           # the history the fallback's window will join is final
+        if c.history and first_open:
+            history[:] = self._committed_kin[len(self._committed_kin) - first_open:]
         kin = final(xd)
         rec = {'stamps': list(stamps[:commit]), 'kin': [kin[k] for k in range(commit)],
                'detected': [bool(feats[first_open + k, VALID] > 0) for k in range(commit)],
-               'fallback': None if other is None else other[:commit]}
-        fb = {} if other is None else {'fallback': other}
+               'fallback': None, 'sent': None}
+        if tentative:       # the fallback's window is made only if the tracker declines the commit
+            rec.update(sent=kin, sent_stamps=list(stamps), make_fallback=lambda: final(prior[0]))
         self._resolve_inflight()            # the commits' frames come out in order
         if not c.physics:
             self._finish_commit(rec, None)
         elif wait or not hasattr(self.tracker, 'simulate_async'):
             # only the committed frames are simulated; the open ones shape their reference's rates
-            self._finish_commit(rec, self.tracker.simulate(kin, commit, stamps, frames=commit, **fb))
+            res = self.tracker.simulate(kin, commit, stamps, frames=commit, tentative=tentative)
+            self._finish_commit(rec, self._decided(rec, res))
         else:
-            self._inflight = (self.tracker.simulate_async(kin, commit, stamps, frames=commit, **fb), rec)
+            self._inflight = (self.tracker.simulate_async(kin, commit, stamps, frames=commit, tentative=tentative),
+                              rec)
             if self._inflight[0].done():
                 self._resolve_inflight()
         self._committed_kin += rec['kin']

@@ -31,8 +31,8 @@ class LaterTracker(LocalTracker):
         super().__init__(tracker)
         self.calls: list[LaterCall] = []
 
-    def simulate_async(self, qpos, commit, stamps, frames=None, fallback=None):
-        self.calls.append(LaterCall(self, (qpos, commit, stamps, frames, fallback)))
+    def simulate_async(self, qpos, commit, stamps, frames=None, fallback=None, tentative=False):
+        self.calls.append(LaterCall(self, (qpos, commit, stamps, frames, fallback, tentative)))
         return self.calls[-1]
 
 

@@ -1,6 +1,7 @@
 """The encoder mean's window as the tracker's fallback (``EstimatorConfig.fallback``): a commit of
 the denoised window whose frames fail is replaced by the mean's where that tracks every committed
-frame, and the final frames say so (their kinematic poses are the mean's, all tracked); without
+frame, and the final frames say so (their kinematic poses are the mean's, all tracked); each commit
+is tentative first, and the mean's window is sent only with a commit the tracker declined; without
 failures nothing changes; a commit simulated while the estimator goes on gives the same frames.
 ROS-free, the shipped networks, the in-process tracker (a stricter ``fail_error`` than the
 default, so that the sample walk has failures to fall back from)."""
@@ -18,17 +19,21 @@ STRICT = TrackerConfig(fail_error=0.12)
 
 
 class Recording(LocalTracker):
-    """The in-process tracker; keeps each commit's stamps, fallback window and outcome."""
+    """The in-process tracker; keeps each commit's stamps, fallback window, reference and outcome,
+    and the tentative commits it declined (stamps, reference)."""
 
     def __init__(self, tracker):
         super().__init__(tracker)
-        self.commits = []
+        self.commits, self.declined = [], []
 
-    def simulate(self, qpos, commit, stamps=None, frames=None, fallback=None):
-        res = super().simulate(qpos, commit, stamps, frames, fallback)
-        if commit:
+    def simulate(self, qpos, commit, stamps=None, frames=None, fallback=None, tentative=False):
+        res = super().simulate(qpos, commit, stamps, frames, fallback, tentative)
+        if commit and res.committed:
             self.commits.append((list(stamps[:commit]), None if fallback is None else np.array(fallback[:commit]),
                                  np.array(qpos[:commit]), res))
+        elif commit:
+            assert tentative
+            self.declined.append((list(stamps[:commit]), np.array(qpos[:commit])))
         return res
 
 
@@ -46,8 +51,8 @@ class Later:
 
 
 class LaterRecording(Recording):
-    def simulate_async(self, qpos, commit, stamps, frames=None, fallback=None):
-        return Later(self, (qpos, commit, stamps, frames), {'fallback': fallback})
+    def simulate_async(self, qpos, commit, stamps, frames=None, fallback=None, tentative=False):
+        return Later(self, (qpos, commit, stamps, frames), {'fallback': fallback, 'tentative': tentative})
 
 
 @pytest.fixture(scope='module')
@@ -85,8 +90,14 @@ def test_a_failed_commit_is_replaced_by_the_encoder_means_window_where_it_tracks
     used = [c for c in backend.commits if c[3].fallback]
     assert used, 'the strict tracker fails somewhere on the walk, and the mean tracks some of it'
     assert est.fallbacks == sum(len(c[0]) for c in used)
+    # the mean's window goes only with a commit the tracker declined (one of its frames failed),
+    # sent again at once with the same frames and reference
+    declined = iter(backend.declined)
     for stamps, other, sent, res in backend.commits:
-        assert other is not None                 # every commit of a denoising row carries the mean's window
+        if other is not None:
+            again = next(declined)
+            assert again[0] == stamps
+            np.testing.assert_array_equal(again[1], sent)
         for k, st in enumerate(stamps):
             fr = by_stamp[st]
             np.testing.assert_array_equal(fr.qpos, res.qpos[k])
@@ -96,6 +107,10 @@ def test_a_failed_commit_is_replaced_by_the_encoder_means_window_where_it_tracks
         if res.fallback:
             assert res.success[:len(stamps)].all()
             assert not np.array_equal(other, sent)
+        elif other is not None:                  # declined, and the mean's window failed too
+            assert not res.success[:len(stamps)].all()
+    assert next(declined, None) is None
+    assert 0 < len(backend.declined) < len(backend.commits)     # the mean's window made only where needed
     plain, _ = _run(walk, models, LocalTracker(Tracker(hum, STRICT)), fallback=False)
     assert sum(fr.success for fr in frames) > sum(fr.success for fr in plain)
 

@@ -133,6 +133,7 @@ class TrackResult:
     output: np.ndarray | None = None  #: (N, nq) what to publish: ``qpos``, except after a re-seed, where it
                                       #: glides from the failed character to the re-seeded one (reseed_blend)
     fallback: bool = False           #: the frames are the fallback reference's (see :meth:`Tracker.simulate`)
+    committed: bool = True           #: False: a ``tentative`` commit that failed, so nothing was committed
 
 
 def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -493,7 +494,7 @@ class Tracker:
         return out
 
     def simulate(self, reference: np.ndarray, commit: int = 0, frames: int | None = None,
-                 fallback: np.ndarray | None = None) -> TrackResult:
+                 fallback: np.ndarray | None = None, tentative: bool = False) -> TrackResult:
         """Track (N, nq) reference frames from the committed state; commit the first ``commit``.
 
         ``frames`` (default all N, at least ``commit``): simulate only the first ``frames``; the
@@ -504,24 +505,36 @@ class Tracker:
         ``fallback`` ((N, nq), with ``commit`` > 0): a second reference for the same frames. When
         a committed frame of ``reference`` fails, ``fallback`` is simulated from the same committed
         state, and if it tracks every committed frame it is committed instead (the result's
-        ``fallback`` is then True); otherwise the first simulation stands."""
+        ``fallback`` is then True); otherwise the first simulation stands.
+
+        ``tentative`` (with ``commit`` > 0): commit only a simulation that tracks every committed
+        frame; when none does, the committed state stays as it was and the result's ``committed``
+        is False (the frames are the first simulation's). A caller that has a fallback only at a
+        cost sends it then, in a second call: the first simulation comes out the same again (the
+        simulation is deterministic from the committed state)."""
         if fallback is not None:
             ref, fallback = np.asarray(reference), np.asarray(fallback)
             if fallback.shape != ref.shape:
                 raise ValueError(f'fallback must have the reference\'s shape {ref.shape}, got {fallback.shape}')
-        if fallback is None or commit == 0:
+        tentative = tentative and commit > 0
+        if (fallback is None or commit == 0) and not tentative:
             return self._simulate(reference, commit, frames)
         before = self._state()
         first = self._simulate(reference, commit, frames)
         if first.success[:commit].all():
             return first
         after = self._state()
-        self._restore(before)
-        other = self._simulate(fallback, commit, frames)
-        if other.success[:commit].all():
-            other.fallback = True
-            return other
-        self._restore(after)
+        if fallback is not None:
+            self._restore(before)
+            other = self._simulate(fallback, commit, frames)
+            if other.success[:commit].all():
+                other.fallback = True
+                return other
+        if tentative:
+            self._restore(before)
+            first.committed = False
+        else:
+            self._restore(after)
         return first
 
     def _state(self) -> tuple:

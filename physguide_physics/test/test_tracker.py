@@ -172,6 +172,45 @@ def test_a_fallback_is_not_used_while_the_reference_tracks_or_nothing_is_committ
             tr.simulate(sway, commit=commit, fallback=still[:5])
 
 
+def test_a_tentative_commit_that_fails_commits_nothing_and_the_same_frames_come_again(standing):
+    """``tentative``: the runaway reference fails within its committed frames, so nothing is
+    committed (the next window simulates as from the state before); the same frames sent again
+    with the standing fallback give what one call with the fallback gives. A tentative commit that
+    tracks, or one whose fallback tracks, commits as a plain one does."""
+    hum, _ = standing
+    ref, still = _runaway(hum), np.tile(hum.rest_qpos(), (12, 1))
+    nxt = np.tile(hum.rest_qpos(), (6, 1))
+    tr, eager, fresh = Tracker(hum), Tracker(hum), Tracker(hum)
+    first = tr.simulate(ref, commit=10, tentative=True)
+    plain = Tracker(hum).simulate(ref, commit=10)
+    assert not first.committed and not first.fallback and not first.success[:10].all()
+    np.testing.assert_array_equal(first.qpos, plain.qpos)              # the frames of a plain simulation
+    assert tr._committed is None                                       # nothing committed
+    np.testing.assert_array_equal(tr.simulate(nxt, commit=0).qpos, fresh.simulate(nxt, commit=0).qpos)
+    again = tr.simulate(ref, commit=10, fallback=still)
+    want = eager.simulate(ref, commit=10, fallback=still)
+    assert again.committed and again.fallback
+    np.testing.assert_array_equal(again.qpos, want.qpos)
+    np.testing.assert_array_equal(tr.simulate(nxt, commit=0).qpos, eager.simulate(nxt, commit=0).qpos)
+    # from a committed state too: declined, then the same again
+    before = tr.simulate(nxt, commit=0).qpos
+    assert not tr.simulate(ref, commit=10, tentative=True).committed
+    np.testing.assert_array_equal(tr.simulate(nxt, commit=0).qpos, before)
+    # tracked, or with a fallback that tracks: committed as without ``tentative``
+    sway = still.copy()
+    sway[:, 7] = np.linspace(0, 0.3, 12)
+    a, b = Tracker(hum), Tracker(hum)
+    res = a.simulate(sway, commit=10, tentative=True)
+    assert res.committed and res.success.all()
+    np.testing.assert_array_equal(res.qpos, b.simulate(sway, commit=10).qpos)
+    np.testing.assert_array_equal(a.simulate(nxt, commit=0).qpos, b.simulate(nxt, commit=0).qpos)
+    res = a.simulate(ref, commit=10, fallback=still, tentative=True)
+    assert res.committed and res.fallback
+    np.testing.assert_array_equal(res.qpos, b.simulate(ref, commit=10, fallback=still).qpos)
+    # nothing to commit: a re-simulation as ever
+    assert a.simulate(ref, commit=0, tentative=True).committed
+
+
 def test_walking_clip_from_the_test_split(mocap_dir):
     canon = to_canonical(read_bvh(mocap_dir / 'cmu_iclone' / 'All_BVH' / 'subjects' / '007' / '007_03.bvh'))
     pos = resample(canon.positions, canon.fps, 30.0)

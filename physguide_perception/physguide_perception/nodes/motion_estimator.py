@@ -103,7 +103,8 @@ class ServiceTracker:
     A commit is sent with :meth:`simulate_async`: the worker goes on with the next frames while
     the tracker simulates it, and ``notify()`` (from the executor's thread) says when the answer
     is there. The tracker answers its calls in order, so a guided step sent later simulates from
-    the state after the commit.
+    the state after the commit. A tentative commit (the fallback on) is waited for before the next
+    guided step: where the tracker declined it, it goes again with its fallback first.
 
     After a failed call the tracker counts as down: calls fail at once (no waiting) until the
     service is there again and ``retry_s`` has passed since the last failure, when one call tries
@@ -161,7 +162,8 @@ class ServiceTracker:
     def _call(self, client, req):
         return self._wait(client, *self._send(client, req))
 
-    def _request(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None, fallback=None):
+    def _request(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None, fallback=None,
+                 tentative: bool = False):
         req = TrackMotion.Request()
         req.frame_stamps = list(stamps)
         req.qpos_names = self.names
@@ -170,6 +172,7 @@ class ServiceTracker:
         req.simulate_frames = int(frames or 0)
         req.frame_id = self.frame_id
         req.motion_only = not commit          # a guided step needs the motion alone
+        req.tentative = bool(tentative)
         if fallback is not None:
             req.fallback_qpos = doubles(fallback)
         return req
@@ -179,17 +182,17 @@ class ServiceTracker:
         if not resp.accepted:
             raise RuntimeError(f'track_motion rejected the window: {resp.message}')
         return TrackOutcome(np.asarray(resp.tracked_qpos).reshape(n, -1), np.asarray(resp.success, bool),
-                            list(resp.contacts), fallback=bool(resp.fallback))
+                            list(resp.contacts), fallback=bool(resp.fallback), committed=bool(resp.committed))
 
     def simulate(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None,
-                 fallback: np.ndarray | None = None) -> TrackOutcome:
-        resp = self._call(self.client, self._request(qpos, commit, stamps, frames, fallback))
+                 fallback: np.ndarray | None = None, tentative: bool = False) -> TrackOutcome:
+        resp = self._call(self.client, self._request(qpos, commit, stamps, frames, fallback, tentative))
         return self._outcome(resp, int(frames or len(stamps)))
 
     def simulate_async(self, qpos: np.ndarray, commit: int, stamps: list, frames: int | None = None,
-                       fallback: np.ndarray | None = None):
+                       fallback: np.ndarray | None = None, tentative: bool = False):
         # a commit's answer wakes the worker (a guided step's is waited for)
-        fut, done = self._send(self.client, self._request(qpos, commit, stamps, frames, fallback),
+        fut, done = self._send(self.client, self._request(qpos, commit, stamps, frames, fallback, tentative),
                                self.notify if commit else None)
         return _ServiceCall(self, fut, done, int(frames or len(stamps)))
 
@@ -245,9 +248,10 @@ class MotionEstimatorNode(CheckedParameters, Node):
         d('physics', e.physics, ParameterDescriptor(description='commit through the tracker (false: kinematic '
                                                                 'output only, no joint_states)', **ro))
         d('fallback', e.fallback, ParameterDescriptor(
-            description='send each commit with the encoder mean\'s window as the tracker\'s fallback: where a '
-                        'committed frame of the denoised window fails and the mean\'s tracks every one, the tracker '
-                        'commits that instead (steps > 0 with physics only)', **ro))
+            description='the encoder mean\'s window as each commit\'s fallback: a commit goes to the tracker '
+                        'tentatively; where a committed frame of the denoised window fails, it goes again with the '
+                        'mean\'s window, which the tracker commits if it tracks every one (steps > 0 with physics '
+                        'only)', **ro))
         d('max_gap', e.max_gap, ParameterDescriptor(description='frames without a detection before the '
                                                                 'person counts as gone', **ro))
         d('seed', 0, ParameterDescriptor(description='seed of the encoder sampling', **ro))

@@ -2,7 +2,8 @@
 
 Service ``track_motion`` (physguide_msgs/TrackMotion): simulate the uncommitted window (or its
 first ``simulate_frames``) from the committed state; with ``commit_frames`` = k > 0 the first k
-frames are committed and published: ``joint_states`` (sensor_msgs/JointState, URDF joint names), ``contacts``
+frames are committed and published (with ``tentative``, only when every one of them tracks; the
+response's ``committed`` says whether they were): ``joint_states`` (sensor_msgs/JointState, URDF joint names), ``contacts``
 (physguide_msgs/ContactArray), ``tracking_status`` (physguide_msgs/TrackingStatus), ``markers``
 (visualization_msgs/MarkerArray), ``root_pose`` (geometry_msgs/PoseStamped, the pelvis in the
 world, which joint_states does not carry) and, when tf2_ros is importable, the world -> pelvis
@@ -149,7 +150,7 @@ class TrackerNode(CheckedParameters, Node):
             try:
                 res = self.tracker.simulate(ref, commit=int(req.commit_frames),
                                             frames=int(req.simulate_frames) or None,
-                                            fallback=fallback)
+                                            fallback=fallback, tentative=bool(req.tentative))
             except ValueError as err:          # e.g. a window with no finite frame at all
                 resp.accepted, resp.message = False, str(err)
                 return resp
@@ -159,13 +160,14 @@ class TrackerNode(CheckedParameters, Node):
             resp.tracked_qpos = doubles(res.qpos)
             resp.success = [bool(s) for s in res.success]
             resp.fallback = bool(res.fallback)
+            resp.committed = bool(res.committed)
             contacts = [] if req.motion_only else [
                 contact_array(Header(stamp=req.frame_stamps[k], frame_id=frame), res.contacts[k]) for k in range(n)]
             if not req.motion_only:
                 resp.joint_names = list(JOINTS)
                 resp.tracked_joint_positions = doubles(res.joints)
                 resp.contacts = contacts
-            if req.commit_frames:
+            if req.commit_frames and res.committed:
                 self._publish(req, res, int(req.commit_frames), frame, contacts)
         return resp
 
