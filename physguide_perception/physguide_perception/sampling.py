@@ -435,7 +435,7 @@ class SlidingWindowEstimator:
         is sent again with its fallback, the encoder mean's window, made now; that call commits."""
         if res.committed:
             return res
-        other = rec.pop('make_fallback')()
+        other = rec['make_fallback']()
         commit = len(rec['stamps'])
         rec['fallback'] = other[:commit]
         return self.tracker.simulate(rec['sent'], commit, rec['sent_stamps'], frames=commit, fallback=other)
