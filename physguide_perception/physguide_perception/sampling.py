@@ -476,14 +476,16 @@ class SlidingWindowEstimator:
 
         stamps = self._stamps[self._n_committed:]
 
+        # the camera and the committed frames' kinematic poses the window's final steps read, held
+        # here: a declined commit's fallback window is made after the estimator has gone on
         camera = self.camera
-        history = []            # the committed frames' kinematic poses the window joins (set below)
+        committed_kin = self._committed_kin[len(self._committed_kin) - first_open:] if first_open else []
 
         def joined(qpos):
             """The window's decoded motion with its committed frames' kinematic poses, smoothed."""
             q = np.array(qpos, dtype=np.float64, copy=True)
             if c.history and first_open:
-                q[:first_open] = history
+                q[:first_open] = committed_kin
             return smooth_motion(q, c.smooth, c.smooth_root)
 
         detected = feats[:, VALID] > 0
@@ -537,14 +539,12 @@ class SlidingWindowEstimator:
         tentative = c.physics and c.fallback and c.sampler.steps > 0
         if tentative:
             self._resolve_inflight()           # the history the fallback's window will join is final
-        if c.history and first_open:
-            history[:] = self._committed_kin[len(self._committed_kin) - first_open:]
         kin = final(xd)
         rec = {'stamps': list(stamps[:commit]), 'kin': [kin[k] for k in range(commit)],
                'detected': [bool(feats[first_open + k, VALID] > 0) for k in range(commit)],
                'fallback': None, 'sent': None}
         if tentative:       # the fallback's window is made only if the tracker declines the commit
-            rec.update(sent=kin, sent_stamps=list(stamps), make_fallback=lambda: final(prior[0]))
+            rec.update(sent=kin, sent_stamps=stamps, make_fallback=lambda: final(prior[0]))
         self._resolve_inflight()            # the commits' frames come out in order
         if not c.physics:
             self._finish_commit(rec, None)
