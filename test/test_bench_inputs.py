@@ -29,3 +29,29 @@ def test_the_60hz_stream_interpolates_between_the_30hz_frames(tmp_path):
             np.testing.assert_allclose(mid.x, (a.x + b.x) / 2, rtol=1e-6)
             np.testing.assert_allclose(mid.y, (a.y + b.y) / 2, rtol=1e-6)
             np.testing.assert_array_equal(mid.confidence, np.minimum(a.confidence, b.confidence))
+
+
+def test_set_overrides_reach_the_node_they_name(tmp_path):
+    from physguide_bringup.bench_graph import _graph, split_overrides
+    cfg = _graph(SAMPLE, None, 1.0, {'stride': 3, 'motion_estimator.lookahead': 1,
+                                     'physics_tracker.stance_foot': 1.0}, False)
+    est = cfg['motion_estimator']['ros__parameters']
+    trk = cfg['physics_tracker']['ros__parameters']
+    assert (est['stride'], est['lookahead']) == (3, 1) and 'stance_foot' not in est
+    assert trk['stance_foot'] == 1.0 and 'stride' not in trk and trk['publish_tf'] is False
+    assert split_overrides({}) == {'motion_estimator': {}, 'physics_tracker': {}}
+    for bad in ({'bag_player.rate': 2.0}, {'physics_tracker.': 1}):
+        try:
+            split_overrides(bad)
+        except ValueError as err:
+            assert 'motion_estimator and physics_tracker' in str(err)
+        else:
+            raise AssertionError(f'{bad} accepted')
+
+
+def test_bench_graph_refuses_a_parameter_of_another_node_before_it_starts():
+    from helpers import physguide
+    res = physguide('bench', 'graph', '--no-images', '--set', 'bag_player.rate=2')
+    assert res.returncode == 1 and 'bag_player.rate: only parameters of' in res.stderr, res.stderr
+    res = physguide('bench', 'graph', '--no-images', '--set', 'stride')
+    assert res.returncode == 1 and 'expected PARAM=VALUE' in res.stderr, res.stderr

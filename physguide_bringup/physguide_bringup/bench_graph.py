@@ -7,7 +7,9 @@ test clip) is played through bag_player -> motion_estimator <-> physics_tracker 
 default 4, i.e. 120 Hz offered: more frames per second than the graph can estimate); then an image
 bag (``--video``, default a generated one: scikit-image's astronaut photograph, panned) through
 keypoint_detector -> motion_estimator <-> physics_tracker at 30 Hz, the camera pose from the
-estimator's parameters. A probe node subscribes the input (``keypoints`` or ``image``) and the
+estimator's parameters. ``extra`` (``--set``) overrides parameters: ``PARAM`` or
+``motion_estimator.PARAM`` the estimator's, ``physics_tracker.PARAM`` the tracker's
+(:func:`split_overrides`). A probe node subscribes the input (``keypoints`` or ``image``) and the
 output ``joint_states`` and records when each arrives (wall clock), matched by stamp. Reported
 per case:
 
@@ -44,8 +46,27 @@ import yaml
 from .demo import SAMPLE, SAMPLE_BODY
 
 
+#: the nodes whose parameters ``--set`` may override; a key without a node is the first's
+SETTABLE = ('motion_estimator', 'physics_tracker')
+
+
+def split_overrides(extra: dict) -> dict:
+    """``{'PARAM' | 'NODE.PARAM': value}`` -> ``{node: {param: value}}`` for the nodes of
+    :data:`SETTABLE` (a key without a node: the estimator's); ValueError for any other node."""
+    out = {node: {} for node in SETTABLE}
+    for key, value in extra.items():
+        node, dot, param = key.rpartition('.')
+        node = node if dot else SETTABLE[0]
+        if node not in out or not param:
+            raise ValueError(f'{key}: only parameters of {" and ".join(SETTABLE)} can be set '
+                             f'(PARAM=VALUE for the estimator, NODE.PARAM=VALUE)')
+        out[node][param] = value
+    return out
+
+
 def _graph(bag: Path, body: Path | None, rate: float, extra: dict, images: bool) -> dict:
-    est = {'body': str(body or ''), 'flush_after_s': 0.5, **extra}
+    sets = split_overrides(extra)
+    est = {'body': str(body or ''), 'flush_after_s': 0.5, **sets['motion_estimator']}
     nodes = [{'name': 'physics_tracker', 'executable': 'physics_tracker'},
              {'name': 'motion_estimator', 'executable': 'motion_estimator',
               'remappings': {} if images else {'camera_pose': 'ground_truth/camera_pose'}},
@@ -57,7 +78,8 @@ def _graph(bag: Path, body: Path | None, rate: float, extra: dict, images: bool)
         topics = ['/keypoints', '/camera_info', '/ground_truth/camera_pose']
     return {
         'graph': {'name': 'bench', 'stop_when_finished': ['bag_player'], 'drain_s': 10.0, 'nodes': nodes},
-        'physics_tracker': {'ros__parameters': {'body': str(body or ''), 'publish_tf': False}},
+        'physics_tracker': {'ros__parameters': {'body': str(body or ''), 'publish_tf': False,
+                                                **sets['physics_tracker']}},
         'motion_estimator': {'ros__parameters': est},
         'bag_player': {'ros__parameters': {'bag': str(bag), 'rate': float(rate), 'topics': topics,
                                            'wait_for_subscribers': True, 'wait_for_topics': topics[:2],
@@ -284,7 +306,9 @@ def run_bench(bag: str | Path | None = None, body: str | Path | None = None, fas
     """Keypoint input (30 Hz and fast), then image input through the detector (30 Hz)."""
     bag = Path(bag) if bag else SAMPLE
     body = Path(body) if body else (SAMPLE_BODY if bag == SAMPLE else None)
-    results = {'bag': str(bag), 'estimator': extra or {}, 'cases': {}}
+    sets = split_overrides(extra or {})
+    results = {'bag': str(bag), 'estimator': sets['motion_estimator'], 'tracker': sets['physics_tracker'],
+               'cases': {}}
     with tempfile.TemporaryDirectory(prefix='physguide-bench-video-') as tmp:
         bag60 = Path(tmp) / 'keypoints_60hz'
         write_faster_bag(bag, bag60, 2)

@@ -41,11 +41,17 @@ def cmd_bench_dds(args) -> int:
 
 
 def cmd_bench_graph(args) -> int:
-    from ..bench_graph import run_bench
+    from ..bench_graph import run_bench, split_overrides
     extra = {}
     for item in args.set or []:
-        key, _, value = item.partition('=')
+        key, eq, value = item.partition('=')
+        if not eq or not key:
+            return error('physguide bench graph', f'--set {item}: expected PARAM=VALUE or NODE.PARAM=VALUE')
         extra[key] = yaml.safe_load(value)
+    try:
+        split_overrides(extra)
+    except ValueError as err:
+        return error('physguide bench graph', f'--set {err}')
     try:
         return run_bench(args.bag, args.body, args.fast_rate, args.late_ms, args.json, extra, args.video,
                          not args.no_images)
@@ -126,7 +132,7 @@ def add_arguments(sub) -> None:
                                       'detector at 640x480 and 1920x1080; a probe '
                                       'measures sustained fps, latency from input to joint_states (p50, p95, '
                                       'max), late and dropped frames, and CPU per node.',
-                          epilog='JSON keys: bag, video, estimator (overrides), cases.{keypoints_30hz, keypoints_60hz, '
+                          epilog='JSON keys: bag, video, estimator and tracker (their --set overrides), cases.{keypoints_30hz, keypoints_60hz, '
                                  'keypoints_fast, images_30hz, images_1080p_30hz}: rate, offered_hz, '
                                  'frames_in, frames_out, no_pose, dropped, sustained_fps, latency_ms.{p50,p95,max}, late, '
                                  'cpu_percent.<node> (100 = one core).')
@@ -135,7 +141,9 @@ def add_arguments(sub) -> None:
     bg.add_argument('--body', help='body JSON for --bag (default: the sample\'s)')
     bg.add_argument('--fast-rate', type=float, default=4.0, help='playback rate of the fast case (default 4)')
     bg.add_argument('--late-ms', type=float, default=200.0, help='latency counted as late (default 200 ms)')
-    bg.add_argument('--set', nargs='+', metavar='PARAM=VALUE', help='motion_estimator parameters, e.g. guided=2')
+    bg.add_argument('--set', nargs='+', metavar='PARAM=VALUE',
+                    help='parameters: PARAM=VALUE or motion_estimator.PARAM=VALUE the estimator\'s (e.g. guided=2), '
+                         'physics_tracker.PARAM=VALUE the tracker\'s (e.g. physics_tracker.stance_foot=1)')
     bg.add_argument('--video', help='video for the image case (default: a generated one)')
     bg.add_argument('--no-images', action='store_true', help='skip the image case')
     bg.add_argument('--json', help='also write the figures to this JSON file')
