@@ -1,6 +1,8 @@
-"""The bench's 60 Hz keypoint stream: the sample bag with a frame interpolated between each two."""
+"""The bench's inputs: its 60 Hz keypoint stream (the sample bag with a frame interpolated between each
+two) and its `--set` overrides (each to the node it names)."""
 
 import numpy as np
+import pytest
 
 from physguide_bringup.bagio import read_messages, typestore
 from physguide_bringup.bench_graph import write_faster_bag
@@ -31,7 +33,7 @@ def test_the_60hz_stream_interpolates_between_the_30hz_frames(tmp_path):
             np.testing.assert_array_equal(mid.confidence, np.minimum(a.confidence, b.confidence))
 
 
-def test_set_overrides_reach_the_node_they_name(tmp_path):
+def test_set_overrides_reach_the_node_they_name():
     from physguide_bringup.bench_graph import _graph, split_overrides
     cfg = _graph(SAMPLE, None, 1.0, {'stride': 3, 'motion_estimator.lookahead': 1,
                                      'physics_tracker.stance_foot': 1.0}, False)
@@ -41,12 +43,8 @@ def test_set_overrides_reach_the_node_they_name(tmp_path):
     assert trk['stance_foot'] == 1.0 and 'stride' not in trk and trk['publish_tf'] is False
     assert split_overrides({}) == {'motion_estimator': {}, 'physics_tracker': {}}
     for bad in ({'bag_player.rate': 2.0}, {'physics_tracker.': 1}):
-        try:
+        with pytest.raises(ValueError, match='motion_estimator and physics_tracker'):
             split_overrides(bad)
-        except ValueError as err:
-            assert 'motion_estimator and physics_tracker' in str(err)
-        else:
-            raise AssertionError(f'{bad} accepted')
 
 
 def test_bench_graph_refuses_a_parameter_of_another_node_before_it_starts():
