@@ -72,8 +72,8 @@ def test_the_swing_foot_parameter_reaches_the_tracker():
 
 
 def test_the_ankle_strategy_parameter_reaches_the_tracker():
-    assert _with_parameter('physics_tracker', 'stance_foot', 1.0, lambda n: n.tracker.config.stance_foot) == 1.0
-    assert _declared('physics_tracker')['stance_foot'] == 0.0      # off by default
+    assert _with_parameter('physics_tracker', 'stance_foot', 0.0, lambda n: n.tracker.config.stance_foot) == 0.0
+    assert _declared('physics_tracker')['stance_foot'] == 1.0      # on by default
     # its guards
     assert _with_parameter('physics_tracker', 'stance_foot_tilt', 0.3,
                            lambda n: n.tracker.config.stance_foot_tilt) == 0.3

@@ -76,7 +76,7 @@ physics_tracker:
     residual_torque: 0.1
     fail_error: 0.25
     foot_hz: 0.0            # swing-foot placement (Hz; 0: off; about 6 helps clean motion capture)
-    stance_foot: 0.0        # ankle strategy: stance soles turned this share toward the reference's (0: off)
+    stance_foot: 1.0        # ankle strategy: stance soles turned this share toward the reference's (0: off)
     frame_id: world
     publish_tf: true
 

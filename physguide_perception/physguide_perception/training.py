@@ -140,7 +140,9 @@ class DenoiserTrainConfig:
     detector: DetectorErrorModel = field(default_factory=DetectorErrorModel)
     landmarks: Landmark3DErrorModel = field(default_factory=Landmark3DErrorModel)
     landmark_rate: float = 0.5       #: share of windows whose encoder input has the detector's 3D keypoints
-    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    #: the rollouts' tracker: the node's, but without the ankle strategy (the shipped denoiser's rollouts
+    #: were tracked so, before the strategy became the tracker's default; `make train` reproduces them)
+    tracker: TrackerConfig = field(default_factory=lambda: TrackerConfig(stance_foot=0.0))
     scheduler: SchedulerConfig = field(default_factory=SchedulerConfig)
     mirror: bool = False             #: as EncoderTrainConfig's
 

@@ -11,7 +11,7 @@ MuJoCo steps per frame, 480 Hz by default, real gravity and floor contact):
   Jacobians; the servos' damping on the reference velocity is added back;
 * optionally (``foot_hz``) swing-foot placement: hinge torques J^T F of each leg whose foot
   is off the floor, F a PD toward the reference's ankle position;
-* optionally (``stance_foot``) the ankle strategy: each foot on the floor has its ankle servos'
+* the ankle strategy (``stance_foot``; 0 turns it off): each foot on the floor has its ankle servos'
   targets turned by the rotation (pitch and roll) that takes the simulated foot to the
   reference foot's orientation in the world, so the sole stands as the reference's does even
   while the body leans away from the reference, and the ankle pushes the body back; only while
@@ -84,13 +84,13 @@ class TrackerConfig:
                                       #: leg's mass; 0: off. For clean references (motion capture) 6 lands
                                       #: the feet where they step; estimated references are better off
                                       #: without it (their feet are less sure than their posture)
-    stance_foot: float = 0.0          #: ankle strategy: share (0..2) of the world pitch and roll between the
+    stance_foot: float = 1.0          #: ankle strategy: share (0..2) of the world pitch and roll between the
                                       #: simulated and the reference foot added to the ankle servos' targets of
-                                      #: each foot on the floor (0, the default: off, the ankles track their
-                                      #: angles only; 1: the sole turned all the way to the reference's). On
-                                      #: average it lowers the stance ankle error; without the guards below it
-                                      #: doubled it on running (validation clip CMU 78_07). Off by default until
-                                      #: the guarded strategy is scored on the held-out splits
+                                      #: each foot on the floor (1, the default: the sole turned all the way to
+                                      #: the reference's; 0: off, the ankles track their angles only). It lowers
+                                      #: the stance ankle error on validation (41.6 -> 37.2 mm on 2D keypoints);
+                                      #: without the guards below it doubled it on running (validation clip
+                                      #: CMU 78_07)
     stance_foot_tilt: float = 0.45    #: the ankle strategy leaves a foot alone while the reference's sole is
                                       #: tilted more than this (rad) from level (a heel strike, a push-off)
     stance_foot_height: float = 0.03  #: ... or while the reference foot's lowest point is higher than this

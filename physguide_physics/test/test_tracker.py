@@ -336,7 +336,7 @@ def test_swing_feet_land_where_the_reference_steps(walk):
 
 
 def test_stance_feet_stand_as_the_reference_does(walk):
-    """The ankle strategy (``stance_foot``, off by default): on a walk the simulated stance soles
+    """The ankle strategy (``stance_foot``, on by default): on a walk the simulated stance soles
     pitch as the reference's do and the stance ankles stand closer to the reference's height, as
     often tracked; a foot off the floor gets no offset, and re-simulation stays exact."""
     from dataclasses import replace

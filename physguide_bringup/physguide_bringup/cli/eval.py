@@ -175,7 +175,7 @@ def add_arguments(sub) -> None:
     ev.add_argument('--stance-foot', type=float,
                     help='the tracker\'s ankle strategy in every row: share (0..2) of the world pitch and roll '
                          'between the simulated and the reference foot added to the ankle servos\' targets of each '
-                         'foot on the floor (0: off, the default; the physics_tracker\'s stance_foot)')
+                         'foot on the floor (default 1; 0: off; the physics_tracker\'s stance_foot)')
     ev.add_argument('--stance-foot-tilt', type=float,
                     help='the ankle strategy leaves a foot alone while the reference\'s sole is tilted more than '
                          'this (rad) from level (default 0.45; the physics_tracker\'s stance_foot_tilt)')

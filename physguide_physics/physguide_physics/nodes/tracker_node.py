@@ -81,7 +81,7 @@ class TrackerNode(CheckedParameters, Node):
         d('stance_foot', defaults.stance_foot, ParameterDescriptor(
             description='ankle strategy: share of the world pitch and roll between the simulated and the '
                         'reference foot added to the ankle servos\' targets of each foot on the floor, so the sole '
-                        'stands as the reference\'s while the body leans (0: off)',
+                        'stands as the reference\'s while the body leans (1, the default: all the way; 0: off)',
             floating_point_range=_stance_range('stance_foot'), **ro))
         d('stance_foot_tilt', defaults.stance_foot_tilt, ParameterDescriptor(
             description='ankle strategy: a foot is left alone while the reference\'s sole is tilted more than this '
