@@ -143,7 +143,7 @@ def add_arguments(sub) -> None:
     bg.add_argument('--late-ms', type=float, default=200.0, help='latency counted as late (default 200 ms)')
     bg.add_argument('--set', nargs='+', metavar='PARAM=VALUE',
                     help='parameters: PARAM=VALUE or motion_estimator.PARAM=VALUE the estimator\'s (e.g. guided=2), '
-                         'physics_tracker.PARAM=VALUE the tracker\'s (e.g. physics_tracker.stance_foot=1)')
+                         'physics_tracker.PARAM=VALUE the tracker\'s (e.g. physics_tracker.stance_foot=0)')
     bg.add_argument('--video', help='video for the image case (default: a generated one)')
     bg.add_argument('--no-images', action='store_true', help='skip the image case')
     bg.add_argument('--json', help='also write the figures to this JSON file')
