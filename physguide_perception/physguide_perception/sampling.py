@@ -118,7 +118,9 @@ class LocalTracker:
     def simulate(self, qpos: np.ndarray, commit: int, stamps: list | None = None,
                  frames: int | None = None, fallback: np.ndarray | None = None,
                  tentative: bool = False) -> TrackOutcome:
-        res = self.tracker.simulate(qpos, commit=commit, frames=frames, fallback=fallback, tentative=tentative)
+        # a simulation that commits nothing (a guided step) needs no contact lists
+        res = self.tracker.simulate(qpos, commit=commit, frames=frames, fallback=fallback, tentative=tentative,
+                                    contacts=commit > 0)
         return TrackOutcome(res.qpos, res.success, res.contacts, res.reasons, res.fallback, res.committed)
 
     def reset(self) -> None:

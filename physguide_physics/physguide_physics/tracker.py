@@ -127,7 +127,8 @@ class TrackResult:
     error: np.ndarray                #: (N,) mean joint distance to the reference (m); for a failed frame the
                                      #: distance that failed it (before the re-seed); -1 when unstable
     reasons: list                    #: (N,) 'ok', 'tracking_error', 'fall', 'unstable', 'invalid_reference'
-    contacts: list                   #: (N,) lists of ContactInfo, one per monitored body
+    contacts: list                   #: (N,) lists of ContactInfo, one per monitored body ([] with
+                                     #: simulate(contacts=False))
     resets: int                      #: resets in this window
     residual: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))  #: (N, 6) mean residual wrench
     output: np.ndarray | None = None  #: (N, nq) what to publish: ``qpos``, except after a re-seed, where it
@@ -494,7 +495,8 @@ class Tracker:
         return out
 
     def simulate(self, reference: np.ndarray, commit: int = 0, frames: int | None = None,
-                 fallback: np.ndarray | None = None, tentative: bool = False) -> TrackResult:
+                 fallback: np.ndarray | None = None, tentative: bool = False,
+                 contacts: bool = True) -> TrackResult:
         """Track (N, nq) reference frames from the committed state; commit the first ``commit``.
 
         ``frames`` (default all N, at least ``commit``): simulate only the first ``frames``; the
@@ -511,22 +513,26 @@ class Tracker:
         frame; when none does, the committed state stays as it was and the result's ``committed``
         is False (the frames are the first simulation's). A caller that has a fallback only at a
         cost sends it then, in a second call: the first simulation comes out the same again (the
-        simulation is deterministic from the committed state)."""
+        simulation is deterministic from the committed state).
+
+        ``contacts`` False: the result's ``contacts`` is left empty (a caller that needs the motion
+        alone, such as a guided denoising step, saves making each frame's list); the frames are
+        the same."""
         if fallback is not None:
             ref, fallback = np.asarray(reference), np.asarray(fallback)
             if fallback.shape != ref.shape:
                 raise ValueError(f'fallback must have the reference\'s shape {ref.shape}, got {fallback.shape}')
         tentative = tentative and commit > 0
         if (fallback is None or commit == 0) and not tentative:
-            return self._simulate(reference, commit, frames)
+            return self._simulate(reference, commit, frames, contacts)
         before = self._state()
-        first = self._simulate(reference, commit, frames)
+        first = self._simulate(reference, commit, frames, contacts)
         if first.success[:commit].all():
             return first
         after = self._state()
         if fallback is not None:
             self._restore(before)
-            other = self._simulate(fallback, commit, frames)
+            other = self._simulate(fallback, commit, frames, contacts)
             if other.success[:commit].all():
                 other.fallback = True
                 return other
@@ -545,7 +551,8 @@ class Tracker:
         (self._committed, self._glide_committed, self._glide_i_committed, self._last_out,
          self._last_ref) = state
 
-    def _simulate(self, reference: np.ndarray, commit: int, frames: int | None) -> TrackResult:
+    def _simulate(self, reference: np.ndarray, commit: int, frames: int | None,
+                  want_contacts: bool = True) -> TrackResult:
         mj, m, d, cfg = self._mj, self.model, self.data, self.config
         ref = np.array(reference, dtype=np.float64, copy=True)
         if ref.ndim != 2 or ref.shape[1] != self.nq:
@@ -674,7 +681,8 @@ class Tracker:
             errors[k] = err if np.isfinite(err) else -1.0
             success[k] = reason == 'ok'
             reasons.append(reason)
-            contacts.append(self.contacts())
+            if want_contacts:
+                contacts.append(self.contacts())
             if k + 1 == commit:
                 committed = self._get_state()
                 committed_glide = (glide, glide_i, last_out, last_ref)

@@ -397,3 +397,27 @@ def test_stance_feet_stand_as_the_reference_does(walk):
     tr.simulate(rt.qpos[:40], commit=20)
     a, b = tr.simulate(rt.qpos[20:60], commit=0), tr.simulate(rt.qpos[20:60], commit=0)
     np.testing.assert_array_equal(a.qpos, b.qpos)
+
+
+def test_a_simulation_without_contact_lists_gives_the_same_frames(walk):
+    """``simulate(contacts=False)`` (what a guided denoising step asks for) leaves the contact
+    lists out and nothing else: the frames, their success and the committed state they move on to
+    are those of the same simulation with its lists, with and without a fallback."""
+    hum, rt, _ = walk
+    floating = rt.qpos[20:60].copy()
+    floating[:, 2] += 0.5                       # a reference the character cannot follow
+    runs = {}
+    for want in (True, False):
+        tr = Tracker(hum)
+        tr.simulate(rt.qpos[:40], commit=20)
+        guided = tr.simulate(rt.qpos[20:60], commit=0, contacts=want)
+        fell_back = tr.simulate(floating, commit=10, fallback=rt.qpos[20:60], contacts=want)
+        after = tr.simulate(rt.qpos[30:70], commit=0, contacts=want)
+        runs[want] = (guided, fell_back, after)
+    for with_lists, without in zip(runs[True], runs[False]):
+        assert len(with_lists.contacts) == len(with_lists.qpos) and without.contacts == []
+        np.testing.assert_array_equal(with_lists.qpos, without.qpos)
+        np.testing.assert_array_equal(with_lists.output, without.output)
+        np.testing.assert_array_equal(with_lists.success, without.success)
+        assert with_lists.fallback == without.fallback
+    assert runs[True][1].fallback, 'the floating reference should have failed and the fallback been committed'

@@ -150,7 +150,9 @@ class TrackerNode(CheckedParameters, Node):
             try:
                 res = self.tracker.simulate(ref, commit=int(req.commit_frames),
                                             frames=int(req.simulate_frames) or None,
-                                            fallback=fallback, tentative=bool(req.tentative))
+                                            fallback=fallback, tentative=bool(req.tentative),
+                                            # contact lists only where they are answered or published
+                                            contacts=not req.motion_only or req.commit_frames > 0)
             except ValueError as err:          # e.g. a window with no finite frame at all
                 resp.accepted, resp.message = False, str(err)
                 return resp
