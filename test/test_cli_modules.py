@@ -111,6 +111,15 @@ def test_a_training_window_under_two_frames_is_refused_before_any_work(command, 
     assert not any(tmp_path.iterdir())
 
 
+def test_train_denoiser_refuses_a_rollout_ankle_strategy_outside_the_nodes_range(tmp_path):
+    """The rollouts' tracker takes the physics_tracker's stance_foot range, refused before any work."""
+    pytest.importorskip('torch')
+    res = physguide('train', 'denoiser', '--data', str(tmp_path / 'none'), '--out', str(tmp_path), '--stance-foot', '2.5')
+    assert res.returncode == 2, res.stderr
+    assert '--stance-foot must be within 0..2, got 2.5' in res.stderr
+    assert not any(tmp_path.iterdir())
+
+
 @pytest.mark.parametrize('option, value', [('--stance-foot', '2.5'), ('--stance-foot-tilt', '-0.1'),
                                            ('--stance-foot-height', '1.5')])
 def test_eval_refuses_an_ankle_strategy_setting_outside_the_nodes_range(option, value, tmp_path):

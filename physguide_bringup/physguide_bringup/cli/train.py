@@ -77,6 +77,11 @@ def cmd_train_denoiser(args) -> int:
     if width < 8 or not dilations or min(dilations) < 1:
         return error('physguide train denoiser', f'need --width >= 8 and --dilations as positive integers '
                      f'separated by commas (got --width {width} --dilations {args.dilations!r})', code=2)
+    from physguide_physics.tracker import STANCE_FOOT_RANGES, TrackerConfig
+    lo, hi = STANCE_FOOT_RANGES['stance_foot']
+    if not lo <= args.stance_foot <= hi:
+        return error('physguide train denoiser', f'--stance-foot must be within {lo:g}..{hi:g}, got {args.stance_foot}',
+                     code=2)
     model_cfg = DenoiserConfig(width=width, dilations=dilations)
     bad = data_or_error(args.data, 'physguide train denoiser')
     if bad is not None:
@@ -85,7 +90,8 @@ def cmd_train_denoiser(args) -> int:
     cfg = DenoiserTrainConfig(epochs=args.epochs, seed=args.seed, max_clips=args.max_clips, window=args.window,
                               cache_windows=args.cache_windows, workers=args.workers, val_windows=args.val_windows,
                               camera=camera_sampler(args.cameras), landmark_rate=args.landmark_rate,
-                              w_foot_height=args.w_foot_height, w_foot_vel=args.w_foot_vel, mirror=args.mirror)
+                              w_foot_height=args.w_foot_height, w_foot_vel=args.w_foot_vel, mirror=args.mirror,
+                              tracker=TrackerConfig(stance_foot=args.stance_foot))
     try:
         s = train_denoiser(args.data, args.out, cfg, model_cfg, progress=not args.no_progress)
     except TrainingError as err:
@@ -194,6 +200,9 @@ def add_arguments(sub) -> None:
     td.add_argument('--cache-windows', type=int, default=6000, help='rolled-out and tracked windows in the cache (default 6000; at most the '
                                                         'training windows)')
     td.add_argument('--workers', type=int, default=2, help='processes tracking the cache (default 2)')
+    td.add_argument('--stance-foot', type=float, default=0.0,
+                    help='the ankle strategy of the tracker that tracks the rollouts (0..2; default 0: off, as '
+                         'the shipped denoiser was trained; the physics_tracker\'s stance_foot, whose default is 1)')
     # the architecture's defaults are models.DenoiserConfig's (not imported here: it needs torch)
     td.add_argument('--width', type=int, default=None,
                     help='channels of the denoiser\'s temporal convolutions (default 192)')
