@@ -68,10 +68,10 @@ def test_smoke_training_lowers_the_losses_and_exports_with_parity(data, tmp_path
     assert x0.shape == mu.shape and np.isfinite(x0).all()
 
 
-@needs_data
 def test_the_denoisers_rollouts_are_tracked_as_the_shipped_one_was():
     """The tracker of the denoiser's training rollouts is the node's but for the ankle strategy,
     off as it was when the shipped denoiser was trained (the tracker's default has it on)."""
+    pytest.importorskip('torch')
     from dataclasses import replace
     from physguide_perception.training import DenoiserTrainConfig
     from physguide_physics.tracker import TrackerConfig
@@ -80,6 +80,7 @@ def test_the_denoisers_rollouts_are_tracked_as_the_shipped_one_was():
     assert replace(rollouts, stance_foot=1.0) == TrackerConfig()
 
 
+@needs_data
 def test_mirrored_training_windows_are_the_reflected_clips(data):
     """WindowData with mirror: each training clip and its twin, whose COCO sites and joints are the
     clip's reflected about the world's xz plane (left and right traded) and whose contact labels
