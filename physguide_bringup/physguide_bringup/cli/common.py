@@ -37,6 +37,16 @@ def error(prog: str, msg: str, code: int = 1) -> int:
     return code
 
 
+def check_stance_option(name: str, value: float) -> None:
+    """ValueError (``--stance-foot must be within 0..2, got 2.5``) where an ankle strategy option
+    (``name`` one of ``tracker.STANCE_FOOT_RANGES``, the physics_tracker parameters' ranges) is out
+    of its range."""
+    from physguide_physics.tracker import STANCE_FOOT_RANGES
+    lo, hi = STANCE_FOOT_RANGES[name]
+    if not lo <= value <= hi:
+        raise ValueError(f"--{name.replace('_', '-')} must be within {lo:g}..{hi:g}, got {value}")
+
+
 def write_json(path: str, obj, label: str) -> None:
     import json
     Path(path).parent.mkdir(parents=True, exist_ok=True)

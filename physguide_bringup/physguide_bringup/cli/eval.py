@@ -6,7 +6,7 @@ import sys
 
 from physguide_perception.fusion import ORIENTATIONS
 
-from .common import data_or_error, error, log_skip, write_json
+from .common import check_stance_option, data_or_error, error, log_skip, write_json
 
 
 def cmd_eval(args) -> int:
@@ -44,12 +44,11 @@ def cmd_eval(args) -> int:
         base.validate()
         from physguide_physics.tracker import STANCE_FOOT_RANGES, TrackerConfig
         tracker = TrackerConfig()
-        for name, (lo, hi) in STANCE_FOOT_RANGES.items():
+        for name in STANCE_FOOT_RANGES:
             value = getattr(args, name)
             if value is None:
                 continue
-            if not lo <= value <= hi:
-                raise ValueError(f"--{name.replace('_', '-')} must be within {lo:g}..{hi:g}, got {value}")
+            check_stance_option(name, value)
             tracker = replace(tracker, **{name: value})
     except ValueError as err:
         return error('physguide eval', str(err))

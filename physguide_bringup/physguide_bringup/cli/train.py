@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .common import add_group, data_or_error, error
+from .common import add_group, check_stance_option, data_or_error, error
 
 
 #: the training extras of a checkout (absent in an installed package: then pip instructions)
@@ -77,11 +77,11 @@ def cmd_train_denoiser(args) -> int:
     if width < 8 or not dilations or min(dilations) < 1:
         return error('physguide train denoiser', f'need --width >= 8 and --dilations as positive integers '
                      f'separated by commas (got --width {width} --dilations {args.dilations!r})', code=2)
-    from physguide_physics.tracker import STANCE_FOOT_RANGES, TrackerConfig
-    lo, hi = STANCE_FOOT_RANGES['stance_foot']
-    if not lo <= args.stance_foot <= hi:
-        return error('physguide train denoiser', f'--stance-foot must be within {lo:g}..{hi:g}, got {args.stance_foot}',
-                     code=2)
+    from physguide_physics.tracker import TrackerConfig
+    try:
+        check_stance_option('stance_foot', args.stance_foot)
+    except ValueError as err:
+        return error('physguide train denoiser', str(err), code=2)
     model_cfg = DenoiserConfig(width=width, dilations=dilations)
     bad = data_or_error(args.data, 'physguide train denoiser')
     if bad is not None:
